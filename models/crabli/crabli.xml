@@ -1,0 +1,159 @@
+<mujoco model="crabli">
+  <!-- Crabli-like 6-wheel rover with passive parallel-bogie suspension.
+       Chassis frame: x forward, y left, z up; origin 0.05 m above the wheel axles, above
+       the middle wheels. Dimensions follow SPEC section 3 (the real ones are not published).
+       Side bogies pitch about -y so that a positive angle lifts the front wheel; the rear
+       bogie rolls about +x so that a positive angle lifts the left back wheel; wheels spin
+       about +y so that a positive rate rolls forward. -->
+  <compiler angle="radian" autolimits="true"/>
+
+  <option timestep="0.002" integrator="implicitfast"/>
+
+  <default>
+    <default class="crabli">
+      <geom contype="0" conaffinity="0"/>
+      <default class="visual">
+        <geom group="2" density="0" rgba="0.55 0.57 0.6 1"/>
+        <default class="tire">
+          <geom type="cylinder" size="0.065 0.025" zaxis="0 1 0" rgba="0.12 0.12 0.12 1"/>
+        </default>
+        <default class="marker">
+          <!-- Tracking marker on the outer wheel face (camera ground truth, issue 5). -->
+          <site type="sphere" size="0.006" group="4" rgba="1 0 1 1"/>
+        </default>
+      </default>
+      <default class="structure">
+        <!-- Massive but non-colliding links: the suspension never touches anything. -->
+        <geom group="2" rgba="0.75 0.45 0.15 1"/>
+      </default>
+      <default class="collision">
+        <!-- Only wheels and the chassis belly collide, and only with the ground
+             (ground geoms have conaffinity=1, contype=0). Ground geoms carry the material
+             (friction, softness) and a higher priority, so their parameters govern. -->
+        <geom group="3" contype="1" conaffinity="0" condim="3"/>
+        <default class="wheel">
+          <!-- A sphere of the wheel radius: one contact point, always in the wheel
+               plane, so the contact geometry in x-z is exactly the wheel's circle. -->
+          <geom type="sphere" size="0.065" mass="0.2"/>
+        </default>
+      </default>
+      <default class="bogie">
+        <joint type="hinge" damping="0.02" armature="0.001" range="-0.8 0.8"/>
+      </default>
+      <default class="wheel_hinge">
+        <!-- armature: reflected inertia of the gearmotor. -->
+        <joint type="hinge" axis="0 1 0" damping="0.005" armature="0.002"/>
+      </default>
+      <default class="motor">
+        <!-- Velocity servo: torque = kv (command - rate), saturated at the motor limit. -->
+        <velocity kv="4" forcerange="-1.5 1.5" ctrlrange="-5 5"/>
+      </default>
+    </default>
+  </default>
+
+  <worldbody>
+    <body name="chassis" childclass="crabli" pos="0 0 0.115">
+      <freejoint name="root"/>
+      <geom name="chassis" class="collision" type="box" size="0.2 0.13 0.03" pos="0 0 0.03"
+            mass="3.9" rgba="0.3 0.35 0.45 1"/>
+      <geom class="visual" type="box" size="0.2 0.13 0.03" pos="0 0 0.03"
+            rgba="0.3 0.35 0.45 1"/>
+      <site name="imu" pos="0 0 0.03" size="0.01"/>
+
+      <body name="bogie_left" pos="0.12 0.18 -0.03">
+        <joint name="bogie_left" class="bogie" axis="0 -1 0"/>
+        <geom class="structure" type="capsule" size="0.012" fromto="-0.12 0 -0.02 0.12 0 -0.02"
+              mass="0.25"/>
+        <body name="wheel_front_left" pos="0.12 0 -0.02">
+          <joint name="wheel_front_left" class="wheel_hinge"/>
+          <geom name="wheel_front_left" class="wheel"/>
+          <geom class="tire"/>
+          <site name="marker_front_left" class="marker" pos="0 0.026 0"/>
+        </body>
+        <body name="wheel_middle_left" pos="-0.12 0 -0.02">
+          <joint name="wheel_middle_left" class="wheel_hinge"/>
+          <geom name="wheel_middle_left" class="wheel"/>
+          <geom class="tire"/>
+          <site name="marker_middle_left" class="marker" pos="0 0.026 0"/>
+        </body>
+      </body>
+
+      <body name="bogie_right" pos="0.12 -0.18 -0.03">
+        <joint name="bogie_right" class="bogie" axis="0 -1 0"/>
+        <geom class="structure" type="capsule" size="0.012" fromto="-0.12 0 -0.02 0.12 0 -0.02"
+              mass="0.25"/>
+        <body name="wheel_front_right" pos="0.12 0 -0.02">
+          <joint name="wheel_front_right" class="wheel_hinge"/>
+          <geom name="wheel_front_right" class="wheel"/>
+          <geom class="tire"/>
+          <site name="marker_front_right" class="marker" pos="0 -0.026 0"/>
+        </body>
+        <body name="wheel_middle_right" pos="-0.12 0 -0.02">
+          <joint name="wheel_middle_right" class="wheel_hinge"/>
+          <geom name="wheel_middle_right" class="wheel"/>
+          <geom class="tire"/>
+          <site name="marker_middle_right" class="marker" pos="0 -0.026 0"/>
+        </body>
+      </body>
+
+      <body name="bogie_rear" pos="-0.24 0 0">
+        <joint name="bogie_rear" class="bogie" axis="1 0 0" range="-0.5 0.5"/>
+        <geom class="structure" type="capsule" size="0.012" fromto="0 -0.18 -0.05 0 0.18 -0.05"
+              mass="0.3"/>
+        <body name="wheel_back_left" pos="0 0.18 -0.05">
+          <joint name="wheel_back_left" class="wheel_hinge"/>
+          <geom name="wheel_back_left" class="wheel"/>
+          <geom class="tire"/>
+          <site name="marker_back_left" class="marker" pos="0 0.026 0"/>
+        </body>
+        <body name="wheel_back_right" pos="0 -0.18 -0.05">
+          <joint name="wheel_back_right" class="wheel_hinge"/>
+          <geom name="wheel_back_right" class="wheel"/>
+          <geom class="tire"/>
+          <site name="marker_back_right" class="marker" pos="0 -0.026 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <velocity name="motor_front_left" class="motor" joint="wheel_front_left"/>
+    <velocity name="motor_middle_left" class="motor" joint="wheel_middle_left"/>
+    <velocity name="motor_back_left" class="motor" joint="wheel_back_left"/>
+    <velocity name="motor_front_right" class="motor" joint="wheel_front_right"/>
+    <velocity name="motor_middle_right" class="motor" joint="wheel_middle_right"/>
+    <velocity name="motor_back_right" class="motor" joint="wheel_back_right"/>
+  </actuator>
+
+  <sensor>
+    <framequat name="imu_quat" objtype="site" objname="imu"/>
+    <gyro name="imu_gyro" site="imu"/>
+    <accelerometer name="imu_accel" site="imu"/>
+    <jointpos name="bogie_left_angle" joint="bogie_left"/>
+    <jointpos name="bogie_right_angle" joint="bogie_right"/>
+    <jointpos name="bogie_rear_angle" joint="bogie_rear"/>
+    <jointpos name="wheel_front_left_angle" joint="wheel_front_left"/>
+    <jointpos name="wheel_middle_left_angle" joint="wheel_middle_left"/>
+    <jointpos name="wheel_back_left_angle" joint="wheel_back_left"/>
+    <jointpos name="wheel_front_right_angle" joint="wheel_front_right"/>
+    <jointpos name="wheel_middle_right_angle" joint="wheel_middle_right"/>
+    <jointpos name="wheel_back_right_angle" joint="wheel_back_right"/>
+    <jointvel name="wheel_front_left_rate" joint="wheel_front_left"/>
+    <jointvel name="wheel_middle_left_rate" joint="wheel_middle_left"/>
+    <jointvel name="wheel_back_left_rate" joint="wheel_back_left"/>
+    <jointvel name="wheel_front_right_rate" joint="wheel_front_right"/>
+    <jointvel name="wheel_middle_right_rate" joint="wheel_middle_right"/>
+    <jointvel name="wheel_back_right_rate" joint="wheel_back_right"/>
+    <actuatorfrc name="motor_front_left_torque" actuator="motor_front_left"/>
+    <actuatorfrc name="motor_middle_left_torque" actuator="motor_middle_left"/>
+    <actuatorfrc name="motor_back_left_torque" actuator="motor_back_left"/>
+    <actuatorfrc name="motor_front_right_torque" actuator="motor_front_right"/>
+    <actuatorfrc name="motor_middle_right_torque" actuator="motor_middle_right"/>
+    <actuatorfrc name="motor_back_right_torque" actuator="motor_back_right"/>
+  </sensor>
+
+  <keyframe>
+    <!-- Resting on flat ground at z = 0: wheel centres at z = r. -->
+    <key name="home" qpos="0 0 0.115 1 0 0 0  0 0 0  0 0 0 0 0 0" ctrl="0 0 0 0 0 0"/>
+  </keyframe>
+</mujoco>

@@ -1,0 +1,107 @@
+"""The scene: terrain and ground material composed with the rover through PyMJCF.
+
+The ground is the union of convex prisms, one per segment of the terrain's polyline, with
+vertical sides and spanning the full track width: exactly the piecewise-linear ground
+z(x), so the true wheel-centre path of ``rover_sim.terrain`` is exact for it. Flat
+segments are boxes; sloped ones are 8-vertex convex meshes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from dm_control import mjcf
+
+from rover_sim import names
+from rover_sim.materials import Material
+from rover_sim.scenario import Scenario
+
+MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "crabli" / "crabli.xml"
+TRACK_HALF_WIDTH = 0.5  # m, wider than the rover's wheels (0.18 + 0.025)
+GROUND_DEPTH = 0.1  # m below the lowest ground point
+TRACK_BEHIND = 1.0  # m of track behind the rover's start
+TRACK_AHEAD = 1.0  # m of track beyond the farthest point the rover can reach
+
+
+def track_extent(scenario: Scenario) -> tuple[float, float]:
+    """x range of the built ground, m."""
+    x0 = scenario.rover.start_x
+    reach = x0 + 1.5 * scenario.rover.speed * scenario.duration + TRACK_AHEAD
+    return x0 - TRACK_BEHIND, max(reach, scenario.terrain.span()[1] + TRACK_AHEAD)
+
+
+def ground_polyline(scenario: Scenario) -> np.ndarray:
+    return scenario.terrain.polyline(*track_extent(scenario))
+
+
+def load_rover() -> mjcf.RootElement:
+    """The rover alone, ready to attach: its free joint moves to the attachment frame."""
+    rover = mjcf.from_path(str(MODEL_PATH))
+    rover.model = names.PREFIX.rstrip("/")
+    rover.find("body", names.CHASSIS).freejoint.remove()
+    for key in list(rover.keyframe.key):
+        key.remove()
+    return rover
+
+
+def _add_surface(arena: mjcf.RootElement, ground: np.ndarray, scenario: Scenario) -> None:
+    base_z = ground[:, 1].min() - GROUND_DEPTH
+    level = ground[0, 1]
+    surfaces = {
+        "ground": scenario.ground.surface(),
+        "obstacle": scenario.ground.obstacle_surface(),
+    }
+    for kind, mat in surfaces.items():
+        arena.default.add("default", dclass=kind).geom.set_attributes(**_geom_params(mat))
+    w = TRACK_HALF_WIDTH
+    for i, ((xa, za), (xb, zb)) in enumerate(zip(ground[:-1], ground[1:])):
+        if xb - xa < 1e-9:
+            continue  # a wall: the sides of its neighbours form it
+        kind = "ground" if za == zb == level else "obstacle"
+        if za == zb:
+            arena.worldbody.add(
+                "geom",
+                name=f"terrain_{i}",
+                dclass=kind,
+                type="box",
+                size=[(xb - xa) / 2, w, (za - base_z) / 2],
+                pos=[(xa + xb) / 2, 0, (za + base_z) / 2],
+            )
+            continue
+        verts = [
+            (x, y, z)
+            for x, ztop in ((xa, za), (xb, zb))
+            for y in (-w, w)
+            for z in (base_z, ztop)
+        ]
+        arena.asset.add("mesh", name=f"terrain_{i}", vertex=np.ravel(verts))
+        arena.worldbody.add("geom", name=f"terrain_{i}", dclass=kind, type="mesh", mesh=f"terrain_{i}")
+
+
+def _geom_params(mat: Material) -> dict:
+    return {
+        "contype": 0,
+        "conaffinity": 1,
+        "priority": 1,
+        "condim": mat.condim,
+        "friction": [mat.friction, 0.005, mat.rolling],
+        "solref": list(mat.solref),
+        "solimp": list(mat.solimp),
+        "rgba": list(mat.rgba),
+    }
+
+
+def build(scenario: Scenario) -> mjcf.RootElement:
+    """The scene for a scenario, with the rover attached at the origin of its free joint."""
+    arena = mjcf.RootElement(model="scene")
+    arena.compiler.angle = "radian"
+    arena.option.timestep = scenario.sim.timestep
+    arena.option.integrator = "implicitfast"
+    arena.visual.headlight.ambient = [0.4, 0.4, 0.4]
+    arena.visual.headlight.diffuse = [0.6, 0.6, 0.6]
+    arena.worldbody.add("light", pos=[0, -1, 3], dir=[0, 0.3, -1], directional=True, castshadow=False)
+    _add_surface(arena, ground_polyline(scenario), scenario)
+    frame = arena.attach(load_rover())
+    frame.add("freejoint", name=names.ROOT)
+    return arena

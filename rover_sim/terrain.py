@@ -1,0 +1,287 @@
+"""Terrains as small parameter dataclasses, and the exact wheel-centre path over them.
+
+Every terrain is a piecewise-linear ground height z(x), extruded across the full track
+width, given as a polyline whose x never decreases; a repeated x is a vertical wall. The
+same polyline builds the MuJoCo geometry (``rover_sim.arena``) and the ground-truth
+wheel-centre path (:class:`WheelCentrePath`), so the two cannot disagree.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+# Samples per metre for terrains that are smooth curves (hill, smooth step).
+_SMOOTH_SAMPLES_PER_M = 200
+
+
+def _cosine_rise(u: np.ndarray) -> np.ndarray:
+    """0 -> 1 on u in [0, 1] with zero slope at both ends."""
+    return 0.5 - 0.5 * np.cos(np.pi * np.clip(u, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """Base: an obstacle starting at ``x`` on flat ground at z = 0.
+
+    ``ground_points`` returns the obstacle's polyline; the track is extended flat at both
+    ends by :meth:`polyline`.
+    """
+
+    type: ClassVar[str]
+    x: float = field(default=1.0, metadata={"doc": "where the obstacle starts, m"})
+
+    def ground_points(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def span(self) -> tuple[float, float]:
+        """x range of the ground that differs from the flat start level, m."""
+        pts = self.ground_points()
+        return float(pts[0, 0]), float(pts[-1, 0])
+
+    def polyline(self, x_min: float, x_max: float) -> np.ndarray:
+        """Ground polyline (N, 2) from x_min to x_max, flat beyond the obstacle."""
+        pts = self.ground_points()
+        head = [[min(x_min, pts[0, 0] - 0.1), pts[0, 1]]]
+        tail = [[max(x_max, pts[-1, 0] + 0.1), pts[-1, 1]]]
+        return np.vstack([head, pts, tail])
+
+
+@dataclass(frozen=True)
+class FlatTerrain(Terrain):
+    """Flat ground; ``x`` is the finish line the back wheels must cross."""
+
+    type: ClassVar[str] = "flat"
+
+    def ground_points(self) -> np.ndarray:
+        return np.array([[self.x, 0.0]])
+
+
+@dataclass(frozen=True)
+class StepTerrain(Terrain):
+    """A sharp step up of ``height`` at ``x``."""
+
+    type: ClassVar[str] = "step"
+    height: float = field(default=0.08, metadata={"min": 0.0, "max": 0.2, "doc": "m"})
+
+    def ground_points(self) -> np.ndarray:
+        return np.array([[self.x, 0.0], [self.x, self.height]])
+
+
+@dataclass(frozen=True)
+class SmoothStepTerrain(Terrain):
+    """A step up of ``height`` whose face is a ramp of horizontal length ``ramp``.
+
+    ``shape = "cosine"`` rounds both edges (zero slope at the ends); ``"linear"`` is a
+    straight ramp with sharp edges.
+    """
+
+    type: ClassVar[str] = "smooth_step"
+    height: float = field(default=0.08, metadata={"min": 0.0, "max": 0.2, "doc": "m"})
+    ramp: float = field(default=0.10, metadata={"min": 0.005, "max": 2.0, "doc": "m"})
+    shape: str = field(default="cosine", metadata={"choices": ("cosine", "linear")})
+
+    def ground_points(self) -> np.ndarray:
+        if self.shape == "linear":
+            return np.array([[self.x, 0.0], [self.x + self.ramp, self.height]])
+        n = max(int(self.ramp * _SMOOTH_SAMPLES_PER_M), 8)
+        u = np.linspace(0.0, 1.0, n + 1)
+        return np.column_stack([self.x + u * self.ramp, self.height * _cosine_rise(u)])
+
+
+@dataclass(frozen=True)
+class HillTerrain(Terrain):
+    """A smooth cosine bump of ``height`` and base ``length`` starting at ``x``."""
+
+    type: ClassVar[str] = "hill"
+    height: float = field(default=0.05, metadata={"min": 0.0, "max": 0.3, "doc": "m"})
+    length: float = field(default=0.40, metadata={"min": 0.01, "max": 5.0, "doc": "m"})
+
+    def ground_points(self) -> np.ndarray:
+        n = max(int(self.length * _SMOOTH_SAMPLES_PER_M), 16)
+        u = np.linspace(0.0, 1.0, n + 1)
+        z = self.height * 0.5 * (1.0 - np.cos(2.0 * np.pi * u))
+        return np.column_stack([self.x + u * self.length, z])
+
+
+@dataclass(frozen=True)
+class StonesTerrain(Terrain):
+    """``count`` irregular, asymmetric stones laid along the track from ``x``.
+
+    Each stone is a polygon with a randomly placed peak and shoulder, drawn from
+    ``np.random.default_rng(seed)``. ``seed = -1`` means "the run's seed", so seeds of a
+    sweep vary the stones too; the resolved scenario records the seed actually used.
+    """
+
+    type: ClassVar[str] = "stones"
+    count: int = field(default=4, metadata={"min": 1, "max": 50})
+    max_height: float = field(default=0.05, metadata={"min": 0.001, "max": 0.2, "doc": "m"})
+    seed: int = field(default=-1, metadata={"min": -1, "doc": "-1: use the run seed"})
+
+    def ground_points(self) -> np.ndarray:
+        rng = np.random.default_rng(self.seed)
+        pts = []
+        cursor = self.x
+        for _ in range(self.count):
+            width = rng.uniform(0.06, 0.16)
+            height = self.max_height * rng.uniform(0.4, 1.0)
+            peak = rng.uniform(0.2, 0.8)
+            shoulder = rng.uniform(0.3, 0.9)
+            if rng.uniform() < 0.5:  # shoulder before or after the peak: asymmetric
+                xs = [0.0, peak * 0.5, peak, 1.0]
+                zs = [0.0, shoulder, 1.0, 0.0]
+            else:
+                xs = [0.0, peak, peak + (1.0 - peak) * 0.5, 1.0]
+                zs = [0.0, 1.0, shoulder, 0.0]
+            pts += [[cursor + width * a, height * b] for a, b in zip(xs, zs)]
+            cursor += width + rng.uniform(0.02, 0.12)
+        return np.array(pts)
+
+
+@dataclass(frozen=True)
+class ProfileTerrain(Terrain):
+    """Any piecewise-linear ground z(x) through ``points`` [[x, z], ...].
+
+    x must not decrease; a repeated x makes a vertical wall. ``x`` is unused (the points
+    say where the obstacle is).
+    """
+
+    type: ClassVar[str] = "profile"
+    points: tuple[tuple[float, float], ...] = field(
+        default=((0.0, 0.0), (1.0, 0.0)),
+        metadata={"doc": "[[x, z], ...] with x non-decreasing, at least 2 points"},
+    )
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+            raise ValueError("must be a list of at least 2 [x, z] pairs")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("must hold finite numbers")
+        if np.any(np.diff(pts[:, 0]) < 0):
+            raise ValueError("x must not decrease from one point to the next")
+        if np.any(np.abs(pts[:, 1]) > 1.0):
+            raise ValueError("heights must lie within [-1, 1] m")
+
+    def ground_points(self) -> np.ndarray:
+        return np.asarray(self.points, dtype=float)
+
+
+TERRAINS: dict[str, type[Terrain]] = {
+    cls.type: cls
+    for cls in (
+        FlatTerrain,
+        StepTerrain,
+        SmoothStepTerrain,
+        HillTerrain,
+        StonesTerrain,
+        ProfileTerrain,
+    )
+}
+
+
+def terrain_fields(cls: type[Terrain]) -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(cls)}
+
+
+class WheelCentrePath:
+    """The curve traced by the centre of a wheel of radius r rolling on a ground polyline.
+
+    It is the upper boundary of the ground dilated by a disc of radius r (SPEC section 1):
+    offset segments joined by arcs around convex corners, and vertical segments where the
+    wheel climbs a wall. ``points`` samples it at ``spacing`` or finer, ordered along the
+    curve, with vertical segments kept exactly vertical.
+    """
+
+    def __init__(self, ground: np.ndarray, radius: float, spacing: float = 0.001):
+        self.ground = np.asarray(ground, dtype=float)
+        self.radius = float(radius)
+        g = self.ground
+        seg = np.diff(g, axis=0)
+        keep = seg[:, 0] > 0  # vertical walls are covered by their end vertices
+        u = seg[keep] / np.linalg.norm(seg[keep], axis=1, keepdims=True)
+        normal = np.column_stack([-u[:, 1], u[:, 0]])
+        self._seg_a = g[:-1][keep] + radius * normal
+        self._seg_b = g[1:][keep] + radius * normal
+
+        breaks = np.concatenate(
+            [g[:, 0] - radius, g[:, 0], g[:, 0] + radius, self._seg_a[:, 0], self._seg_b[:, 0]]
+        )
+        x0, x1 = g[0, 0], g[-1, 0]
+        breaks = np.unique(breaks[(breaks > x0) & (breaks < x1)])
+        grid = np.union1d(np.linspace(x0, x1, int((x1 - x0) / spacing) + 2), breaks)
+        eps = 1e-9
+        # At every breakpoint take the left and right limits so that jumps (walls)
+        # become exact vertical segments of the polyline.
+        x_eval = np.concatenate([grid, breaks - eps, breaks + eps])
+        x_keep = np.concatenate([grid, breaks, breaks])
+        order = np.argsort(x_eval, kind="stable")
+        pts = np.column_stack([x_keep[order], self.height(x_eval[order])])
+        pts = _densify(pts, spacing)
+        self.points = pts
+        d = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        self.arclength = np.concatenate([[0.0], np.cumsum(d)])
+        self._tree = cKDTree(pts)
+
+    def height(self, x: np.ndarray | float) -> np.ndarray:
+        """Wheel-centre height z(x) (the upper envelope), m. At a wall, the top value."""
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        r = self.radius
+        best = np.full(x.shape, -np.inf)
+        for px, pz in self.ground:
+            dx = x - px
+            inside = np.abs(dx) <= r
+            best = np.where(inside, np.maximum(best, pz + np.sqrt(np.maximum(r * r - dx * dx, 0))), best)
+        for (ax, az), (bx, bz) in zip(self._seg_a, self._seg_b):
+            inside = (x >= ax) & (x <= bx)
+            z = az + (bz - az) * (x - ax) / (bx - ax)
+            best = np.where(inside, np.maximum(best, z), best)
+        # Beyond the ends the ground continues flat.
+        best = np.where(x < self.ground[0, 0], self.ground[0, 1] + r, best)
+        best = np.where(x > self.ground[-1, 0], self.ground[-1, 1] + r, best)
+        return best
+
+    def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For points (..., 2): (distance to the path, unit tangent (..., 2), arclength).
+
+        The tangent points along the curve in the driving direction (up on walls).
+        """
+        points = np.asarray(points, dtype=float)
+        flat = points.reshape(-1, 2)
+        _, idx = self._tree.query(flat)
+        pts = self.points
+        best_d = np.full(len(flat), np.inf)
+        best_t = np.zeros_like(flat)
+        best_s = np.zeros(len(flat))
+        for j0 in (idx - 1, idx):  # the two segments that meet at the nearest vertex
+            j0 = np.clip(j0, 0, len(pts) - 2)
+            a, b = pts[j0], pts[j0 + 1]
+            ab = b - a
+            length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+            u = np.clip(np.einsum("ij,ij->i", flat - a, ab) / length2, 0.0, 1.0)
+            proj = a + u[:, None] * ab
+            d = np.linalg.norm(flat - proj, axis=1)
+            better = d < best_d
+            best_d = np.where(better, d, best_d)
+            best_t = np.where(better[:, None], ab / np.sqrt(length2)[:, None], best_t)
+            best_s = np.where(better, self.arclength[j0] + u * np.sqrt(length2), best_s)
+        shape = points.shape[:-1]
+        return best_d.reshape(shape), best_t.reshape(shape + (2,)), best_s.reshape(shape)
+
+
+def _densify(pts: np.ndarray, spacing: float) -> np.ndarray:
+    """Insert points so that no segment is longer than ``spacing``; drop duplicates."""
+    seg = np.diff(pts, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    keep = np.concatenate([[True], length > 1e-12])
+    pts = pts[keep]
+    seg = np.diff(pts, axis=0)
+    n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / spacing).astype(int), 1)
+    out = [pts[:1]]
+    for a, d, k in zip(pts[:-1], seg, n):
+        out.append(a + d * (np.arange(1, k + 1) / k)[:, None])
+    return np.vstack(out)

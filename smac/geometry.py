@@ -1,0 +1,58 @@
+"""Rover geometry as the estimator and controller need it, in the chassis frame.
+
+The chassis frame has x forward and z up; its origin is the chassis body origin. Every
+value is filled from the compiled MJCF by the simulator (``rover_sim.model``); nothing in
+``smac`` carries copied dimensions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class RoverGeometry:
+    """Side-plane geometry of the parallel-bogie rover, metres, at zero joint angles.
+
+    Attributes:
+      wheel_radius: r.
+      pivot: side-bogie hinge (x, z) in the chassis frame.
+      front: front wheel centre (x, z) in the chassis frame at phi = 0.
+      middle: middle wheel centre (x, z) in the chassis frame at phi = 0.
+      rear_pivot: rear-bogie roll hinge (x, z) in the chassis frame.
+      back_dy: lateral distance of each back wheel centre from the rear hinge (> 0).
+      back_dz: height of the back wheel centres relative to the rear hinge, in the rear
+        bogie frame (negative when they hang below it).
+    The back wheel's x in the chassis frame equals ``rear_pivot[0]`` (the rear bogie only
+    rolls about x).
+    """
+
+    wheel_radius: float
+    pivot: tuple[float, float]
+    front: tuple[float, float]
+    middle: tuple[float, float]
+    rear_pivot: tuple[float, float]
+    back_dy: float
+    back_dz: float
+
+    @property
+    def l_front(self) -> float:
+        """Middle-to-front wheel centre distance l_FB, m."""
+        return math.dist(self.front, self.middle)
+
+    @property
+    def alpha0(self) -> float:
+        """Angle of the middle-to-front line relative to the chassis x axis at phi = 0, rad."""
+        return math.atan2(self.front[1] - self.middle[1], self.front[0] - self.middle[0])
+
+    @property
+    def l_back(self) -> float:
+        """Middle-to-back wheel centre distance at zero angles, m."""
+        back = (self.rear_pivot[0], self.rear_pivot[1] + self.back_dz)
+        return math.dist(back, self.middle)
+
+    @property
+    def length(self) -> float:
+        """Rover length between front and back wheel centres along x at zero angles, m."""
+        return self.front[0] - self.rear_pivot[0]

@@ -1,0 +1,163 @@
+"""Side-plane kinematics of the parallel-bogie rover (SPEC section 1 signs).
+
+All positions are wheel centres in one side's world x-z plane, metres; angles in rad.
+beta: chassis pitch, positive nose-up. phi: side bogie angle, positive when the front
+wheel rises relative to the chassis. theta: rear bogie roll, positive when the left back
+wheel rises. A chassis-frame vector (x, z) turns into the world by the CCW rotation
+R(beta) = [[cos, -sin], [sin, cos]].
+
+A *path* is a wheel-centre path given as a polyline ``(px, pz)`` of 1-D arrays with
+``px`` non-decreasing; repeated x values give vertical segments (a sharp step).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy.optimize import brentq
+
+from smac.geometry import RoverGeometry
+
+Path = tuple[np.ndarray, np.ndarray]
+
+
+def side_sign(side: str | int) -> float:
+    """+1 for the left side ("left" or 0), -1 for the right side ("right" or 1)."""
+    if side in ("left", 0):
+        return 1.0
+    if side in ("right", 1):
+        return -1.0
+    raise ValueError(f"side must be 'left'/'right' or 0/1, got {side!r}")
+
+
+def front_relative(geom: RoverGeometry, beta, phi):
+    """Front wheel centre minus middle wheel centre in the world plane, (dx, dz) in m.
+
+    ``l_front * (cos a, sin a)`` with ``a = beta + phi + alpha0``; broadcasts over arrays.
+    """
+    a = np.add(beta, phi) + geom.alpha0
+    return geom.l_front * np.cos(a), geom.l_front * np.sin(a)
+
+
+def back_relative(geom: RoverGeometry, beta, phi, theta, side: str | int):
+    """Back wheel centre minus middle wheel centre of ``side`` in the world plane, (dx, dz).
+
+    Chassis frame: middle = pivot + R(phi)(middle0 - pivot); back = (rear_pivot_x,
+    rear_pivot_z + s*back_dy*sin(theta) + back_dz*cos(theta)), s = +1 left, -1 right.
+    The difference is rotated by R(beta). Broadcasts over arrays.
+    """
+    s = side_sign(side)
+    px, pz = geom.pivot
+    mx0, mz0 = geom.middle[0] - px, geom.middle[1] - pz
+    c, si = np.cos(phi), np.sin(phi)
+    mx = px + c * mx0 - si * mz0
+    mz = pz + si * mx0 + c * mz0
+    bx = geom.rear_pivot[0]
+    bz = geom.rear_pivot[1] + s * geom.back_dy * np.sin(theta) + geom.back_dz * np.cos(theta)
+    ux, uz = bx - mx, bz - mz
+    cb, sb = np.cos(beta), np.sin(beta)
+    return cb * ux - sb * uz, sb * ux + cb * uz
+
+
+def path_z(path: Path, x):
+    """Height of the path at ``x`` (np.interp: at a vertical segment, its top; constant
+    beyond the ends)."""
+    return np.interp(x, path[0], path[1])
+
+
+def point_at_distance(path: Path, x0: float, z0: float, dist: float, direction: int = 1):
+    """First point of the path at Euclidean distance ``dist`` from (x0, z0), walking the
+    path forward (``direction=+1``) or backward (``-1``) from x0.
+
+    Returns (x, z). The end segment of the path is extended linearly if the path is too
+    short. The point (x0, z0) need not lie on the path (e.g. an extrapolated front wheel).
+    """
+    px, pz = np.asarray(path[0], float), np.asarray(path[1], float)
+    if direction < 0:
+        x, z = point_at_distance((-px[::-1], pz[::-1]), -x0, z0, dist, 1)
+        return -x, z
+    n = px.size
+    if n < 2:
+        raise ValueError("a path needs at least two points")
+    i0 = min(max(int(np.searchsorted(px, x0, "right")) - 1, 0), n - 2)
+    i1 = min(max(int(np.searchsorted(px, x0 + dist, "right")), i0 + 1), n - 1)
+    ax, az = px[i0:i1], pz[i0:i1]
+    dxs, dzs = px[i0 + 1 : i1 + 1] - ax, pz[i0 + 1 : i1 + 1] - az
+    fx, fz = ax - x0, az - z0
+    a = dxs * dxs + dzs * dzs
+    b = 2.0 * (fx * dxs + fz * dzs)
+    c = fx * fx + fz * fz - dist * dist
+    disc = b * b - 4.0 * a * c
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t2 = (-b + np.sqrt(disc)) / (2.0 * a)
+    upper = np.where(np.arange(i0, i1) == n - 2, np.inf, 1.0)
+    ok = (a > 0) & (disc >= 0) & (t2 >= 0) & (t2 <= upper)
+    hits = np.flatnonzero(ok)
+    if hits.size == 0:
+        raise ValueError("no point of the path at that distance")
+    k = hits[0]
+    return float(ax[k] + t2[k] * dxs[k]), float(az[k] + t2[k] * dzs[k])
+
+
+def solve_back(
+    geom: RoverGeometry,
+    path: Path,
+    middle: tuple[float, float],
+    alpha: float,
+    theta: float = 0.0,
+    side: str | int = "left",
+    beta_hint: float = 0.0,
+) -> tuple[float, tuple[float, float]]:
+    """Pitch beta that puts the back wheel on the path, given the middle wheel centre and
+    the world angle ``alpha`` of the middle-to-front line (phi = alpha - alpha0 - beta).
+
+    Returns (beta, (x_back, z_back)). Among several solutions in [-1.2, 1.2] rad the one
+    nearest ``beta_hint`` wins; at a vertical segment the back wheel x is on it.
+    """
+    mx, mz = middle
+
+    def gap(beta):
+        dx, dz = back_relative(geom, beta, alpha - geom.alpha0 - beta, theta, side)
+        return mz + dz - path_z(path, mx + dx)
+
+    grid = np.linspace(-1.2, 1.2, 121)
+    g = gap(grid)
+    changes = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
+    if changes.size == 0:
+        raise ValueError("the back wheel cannot reach the path")
+    k = changes[np.argmin(np.abs(grid[changes] - beta_hint))]
+    if g[k] == 0.0:
+        beta = float(grid[k])
+    else:
+        beta = float(brentq(gap, grid[k], grid[k + 1], xtol=1e-12))
+    dx, dz = back_relative(geom, beta, alpha - geom.alpha0 - beta, theta, side)
+    return beta, (float(mx + dx), float(mz + dz))
+
+
+class Placement(NamedTuple):
+    """Exact configuration of one side on a path; points are (x, z) wheel centres."""
+
+    beta: float
+    phi: float
+    front: tuple[float, float]
+    middle: tuple[float, float]
+    back: tuple[float, float]
+
+
+def place_on_path(
+    geom: RoverGeometry,
+    path: Path,
+    x_middle: float,
+    theta: float = 0.0,
+    side: str | int = "left",
+    beta_hint: float = 0.0,
+) -> Placement:
+    """Put the three wheel centres of one side on ``path`` with the middle wheel at
+    ``x_middle``: front wheel on the path at l_front ahead, back wheel on the path by
+    solving for beta (see :func:`solve_back`)."""
+    middle = (float(x_middle), float(path_z(path, x_middle)))
+    front = point_at_distance(path, middle[0], middle[1], geom.l_front, 1)
+    alpha = float(np.arctan2(front[1] - middle[1], front[0] - middle[0]))
+    beta, back = solve_back(geom, path, middle, alpha, theta, side, beta_hint)
+    return Placement(beta, alpha - geom.alpha0 - beta, front, middle, back)

@@ -1,0 +1,208 @@
+"""1-D grid Markov localization of a middle wheel's x (paper eqs 5-8).
+
+The belief is a vector of probability masses on the cells ``origin + i*dx`` of a window
+that follows the wheel. Pure functions do the maths; :class:`GridBelief` holds the state.
+
+Motion is split in two so the grid adds no numerical diffusion: the window origin moves by
+the nominal displacement ``d`` exactly (sub-cell), and the belief is convolved with the
+kernel of the *deviation* from ``d`` on whole cells (:func:`motion_kernel`). Mass that a
+convolution or a recentring pushes past an edge of the window is folded onto that edge
+cell, so no probability is ever lost.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_SQRT2 = math.sqrt(2.0)
+
+
+def gaussian_cells(sigma: float, dx: float) -> np.ndarray:
+    """Zero-mean discrete normal on cells of width ``dx``, odd length, sum 1, whose
+    variance equals ``sigma**2``: sampled pdf for sigma >= 0.7 dx (variance exact to
+    ~1e-4), else the 3-tap kernel [a, 1-2a, a] with a = sigma^2 / (2 dx^2)."""
+    if sigma >= 0.7 * dx:
+        m = int(math.ceil(4.0 * sigma / dx))
+        u = np.arange(-m, m + 1) * (dx / sigma)
+        w = np.exp(-0.5 * u * u)
+        return w / w.sum()
+    a = 0.5 * (sigma / dx) ** 2
+    return np.array([a, 1.0 - 2.0 * a, a])
+
+
+def slip_cells(d: float, dx: float, edge: float) -> tuple[np.ndarray, int]:
+    """Deviation kernel of the slip hypothesis: the wheel moved anywhere between 0 and
+    ``d`` (deviation from ``d`` in [-d, 0]), a uniform with sigmoid edges of width
+    ``edge`` (pdf sig((v-lo)/edge) - sig((v-hi)/edge), eq 7). Sampled finely and deposited
+    linearly on the cells, which keeps its mass and mean exact. Returns (kernel, n0):
+    ``kernel[k]`` is the mass of a deviation of ``(n0 + k)*dx``."""
+    lo, hi = min(-d, 0.0), max(-d, 0.0)
+    h = min(dx, edge, max(hi - lo, edge)) / 4.0
+    m = int(math.ceil((hi - lo + 12.0 * edge) / h))
+    v = lo - 6.0 * edge + h * np.arange(m + 1)
+    pdf = 1.0 / (1.0 + np.exp((lo - v) / edge)) - 1.0 / (1.0 + np.exp((hi - v) / edge))
+    f = v / dx
+    n = np.floor(f)
+    w_hi = f - n
+    n0 = int(n[0])
+    idx = (n - n0).astype(np.intp)
+    size = int(idx[-1]) + 2
+    k = np.bincount(idx, pdf * (1.0 - w_hi), size) + np.bincount(idx + 1, pdf * w_hi, size)
+    return k / k.sum(), n0
+
+
+def motion_kernel(
+    d: float, sigma: float, p_slip: float, dx: float, edge: float
+) -> tuple[np.ndarray, int]:
+    """Discretised motion model (eqs 6-7) of the deviation from the nominal x
+    displacement ``d`` (m): (1 - p_slip) N(0, sigma) + p_slip * smoothed uniform on
+    [-d, 0] (the wheel rolled less than measured, down to not at all).
+
+    ``d`` is the encoder distance projected on x (d_x = d cos(atan(slope))). Returns
+    (kernel, n0), kernel summing to 1, ``kernel[k]`` the mass of deviation (n0+k)*dx; the
+    caller moves the grid origin by ``d`` (see :class:`GridBelief`).
+    """
+    g = gaussian_cells(sigma, dx)
+    mg = g.size // 2
+    if p_slip <= 0.0:
+        return g, -mg
+    s, ns = slip_cells(d, dx, edge)
+    n0 = min(-mg, ns)
+    n1 = max(mg, ns + s.size - 1)
+    k = np.zeros(n1 - n0 + 1)
+    k[-mg - n0 : mg - n0 + 1] += (1.0 - p_slip) * g
+    k[ns - n0 : ns - n0 + s.size] += p_slip * s
+    return k, n0
+
+
+def predict(belief: np.ndarray, kernel: np.ndarray, n0: int) -> np.ndarray:
+    """Motion update: ``out[i] = sum_k belief[i - n0 - k] * kernel[k]`` (mass moves by
+    ``n0 + k`` cells with probability ``kernel[k]``); mass pushed past an edge is folded
+    onto the edge cell, so ``out.sum() == belief.sum() * kernel.sum()``."""
+    w = belief.size
+    full = np.convolve(belief, kernel)
+    a, b = -n0, w - n0
+    if a >= 0 and b <= full.size:
+        out = full[a:b].copy()
+        out[0] += full[:a].sum()
+        out[-1] += full[b:].sum()
+        return out
+    cells = np.clip(np.arange(full.size) + n0, 0, w - 1)
+    return np.bincount(cells, full, w)
+
+
+def shift(belief: np.ndarray, cells: int) -> np.ndarray:
+    """Belief expressed on a window moved forward by ``cells`` whole cells:
+    ``out[i] = belief[i + cells]``; cells that fall off are folded onto the edge."""
+    if cells == 0:
+        return belief.copy()
+    w = belief.size
+    idx = np.clip(np.arange(w) - cells, 0, w - 1)
+    return np.bincount(idx, belief, w)
+
+
+def log_likelihood(
+    x: np.ndarray,
+    profile,
+    front: tuple[float, float] | None,
+    back: tuple[float, float] | None,
+    sigma_front: float,
+    sigma_back: float,
+) -> np.ndarray:
+    """Log of eq 8 (up to a constant) for candidate middle wheel positions ``x``.
+
+    The middle wheel is put on the profile, z = profile(x); ``front`` and ``back`` are the
+    measured (dx, dz) offsets of the front and back wheel centres from it (from beta, phi,
+    theta), or None to skip a term. Each term is a normal of the gap between the profile
+    at the predicted wheel x and the predicted wheel z. ``profile`` is a vectorized
+    callable; ahead of its known part it extrapolates linearly (see
+    :class:`smac.profile.TerrainProfile`), so the front term is never skipped for being
+    ahead.
+    """
+    zm = profile(x)
+    ll = np.zeros_like(zm)
+    if front is not None:
+        e = (profile(x + front[0]) - zm - front[1]) / sigma_front
+        ll -= 0.5 * e * e
+    if back is not None:
+        e = (profile(x + back[0]) - zm - back[1]) / sigma_back
+        ll -= 0.5 * e * e
+    return ll
+
+
+def likelihood(log_lik: np.ndarray) -> np.ndarray:
+    """exp(log_lik - max), non-finite entries -> 0; all zero if nothing is finite."""
+    ll = np.where(np.isfinite(log_lik), log_lik, -np.inf)
+    top = ll.max()
+    if not np.isfinite(top):
+        return np.zeros_like(ll)
+    return np.exp(ll - top)
+
+
+def update(belief: np.ndarray, lik: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Sensor update: belief * likelihood, normalized. Returns (posterior, True), or
+    (belief, False) if the product underflows or is not finite (fallback to the prior)."""
+    post = belief * lik
+    s = post.sum()
+    if not (s > 1e-300 and math.isfinite(s)):
+        return belief, False
+    return post / s, True
+
+
+class GridBelief:
+    """Belief over one middle wheel's x on a moving window of ``cells`` cells of ``dx`` m,
+    initialised as a normal N(x0, sigma0)."""
+
+    def __init__(self, x0: float, sigma0: float, cells: int, dx: float) -> None:
+        if cells < 3 or not dx > 0:
+            raise ValueError("need at least 3 cells and dx > 0")
+        self.dx = float(dx)
+        self.origin = float(x0) - 0.5 * (cells - 1) * self.dx
+        self._arange = np.arange(cells, dtype=float)
+        u = (self.origin + self.dx * self._arange - x0) / max(sigma0, 1e-9)
+        p = np.exp(-0.5 * u * u)
+        if not p.sum() > 0:
+            p = np.zeros(cells)
+            p[cells // 2] = 1.0
+        self.values = p / p.sum()
+
+    @property
+    def grid(self) -> np.ndarray:
+        """Cell centres x, m."""
+        return self.origin + self.dx * self._arange
+
+    @property
+    def width(self) -> float:
+        """Window width, m."""
+        return self.values.size * self.dx
+
+    def moments(self) -> tuple[float, float]:
+        """(mean, std) of x, m."""
+        p = self.values
+        mi = float(p @ self._arange)
+        var = float(p @ (self._arange - mi) ** 2)
+        return self.origin + self.dx * mi, self.dx * math.sqrt(max(var, 0.0))
+
+    def predict(self, d: float, sigma: float, p_slip: float, edge: float) -> None:
+        """Motion update by a nominal x displacement ``d`` (m)."""
+        k, n0 = motion_kernel(d, sigma, p_slip, self.dx, edge)
+        self.origin += d
+        self.values = predict(self.values, k, n0)
+
+    def update(self, lik: np.ndarray) -> bool:
+        """Sensor update; False if it fell back to the prior."""
+        self.values, ok = update(self.values, lik)
+        return ok
+
+    def recenter(self, mean: float, tolerance: float) -> int:
+        """Move the window by whole cells so that it is centred on ``mean`` when the mean
+        is more than ``tolerance`` m off-centre; returns the shift in cells."""
+        centre = self.origin + 0.5 * (self.values.size - 1) * self.dx
+        if abs(mean - centre) <= tolerance:
+            return 0
+        cells = int(round((mean - centre) / self.dx))
+        self.values = shift(self.values, cells)
+        self.origin += cells * self.dx
+        return cells
