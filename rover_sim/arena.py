@@ -28,11 +28,11 @@ def track_extent(scenario: Scenario) -> tuple[float, float]:
     """x range of the built ground, m."""
     x0 = scenario.rover.start_x
     reach = x0 + 1.5 * scenario.rover.speed * scenario.duration + TRACK_AHEAD
-    return x0 - TRACK_BEHIND, max(reach, scenario.terrain.span()[1] + TRACK_AHEAD)
+    return x0 - TRACK_BEHIND, max(reach, scenario.terrain.span(scenario.seed)[1] + TRACK_AHEAD)
 
 
 def ground_polyline(scenario: Scenario) -> np.ndarray:
-    return scenario.terrain.polyline(*track_extent(scenario))
+    return scenario.terrain.polyline(*track_extent(scenario), seed=scenario.seed)
 
 
 def load_rover() -> mjcf.RootElement:
@@ -98,6 +98,10 @@ def build(scenario: Scenario) -> mjcf.RootElement:
     arena.compiler.angle = "radian"
     arena.option.timestep = scenario.sim.timestep
     arena.option.integrator = "implicitfast"
+    # Soft contacts make friction soft too: wheels would creep under small traction.
+    # Elliptic cones with impratio > 1 stiffen friction relative to the (soft) normal.
+    arena.option.cone = "elliptic"
+    arena.option.impratio = 10
     arena.visual.headlight.ambient = [0.4, 0.4, 0.4]
     arena.visual.headlight.diffuse = [0.6, 0.6, 0.6]
     arena.worldbody.add("light", pos=[0, -1, 3], dir=[0, 0.3, -1], directional=True, castshadow=False)

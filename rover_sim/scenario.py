@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from rover_sim.materials import MATERIALS, Material
-from rover_sim.terrain import TERRAINS, StonesTerrain, Terrain
+from rover_sim.terrain import TERRAINS, Terrain
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -224,7 +224,7 @@ def _build(cls: type, table: Any, where: str, section: str, skip: tuple[str, ...
         raise ScenarioError(f"{where}: {section}: {err}") from None
 
 
-def _build_terrain(table: Any, where: str, seed: int) -> Terrain:
+def _build_terrain(table: Any, where: str) -> Terrain:
     if not isinstance(table, dict):
         raise ScenarioError(f"{where}: terrain: expected a table, got {table!r}")
     kind = table.get("type", "flat")
@@ -232,10 +232,7 @@ def _build_terrain(table: Any, where: str, seed: int) -> Terrain:
         raise ScenarioError(
             f"{where}: terrain.type: unknown terrain {kind!r}; allowed: {', '.join(TERRAINS)}"
         )
-    terrain = _build(TERRAINS[kind], table, where, "terrain", skip=("type",))
-    if isinstance(terrain, StonesTerrain) and terrain.seed == -1:
-        terrain = dataclasses.replace(terrain, seed=seed)
-    return terrain
+    return _build(TERRAINS[kind], table, where, "terrain", skip=("type",))
 
 
 def from_dict(raw: dict, where: str = "<scenario>") -> Scenario:
@@ -254,7 +251,7 @@ def from_dict(raw: dict, where: str = "<scenario>") -> Scenario:
         name: _build(cls, raw.get(name, {}), where, name) for name, cls in _SECTIONS.items()
     }
     scenario = Scenario(
-        terrain=_build_terrain(raw.get("terrain", {}), where, top["seed"]), **top, **sections
+        terrain=_build_terrain(raw.get("terrain", {}), where), **top, **sections
     )
     ratio = scenario.control_dt / scenario.sim.timestep
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:

@@ -29,23 +29,23 @@ class Terrain:
     """Base: an obstacle starting at ``x`` on flat ground at z = 0.
 
     ``ground_points`` returns the obstacle's polyline; the track is extended flat at both
-    ends by :meth:`polyline`.
+    ends by :meth:`polyline`. ``seed`` is the run's seed, for terrains that draw at random.
     """
 
     type: ClassVar[str]
     x: float = field(default=1.0, metadata={"doc": "where the obstacle starts, m"})
 
-    def ground_points(self) -> np.ndarray:
+    def ground_points(self, seed: int = 0) -> np.ndarray:
         raise NotImplementedError
 
-    def span(self) -> tuple[float, float]:
-        """x range of the ground that differs from the flat start level, m."""
-        pts = self.ground_points()
+    def span(self, seed: int = 0) -> tuple[float, float]:
+        """x range of the obstacle (from its first to its last point), m."""
+        pts = self.ground_points(seed)
         return float(pts[0, 0]), float(pts[-1, 0])
 
-    def polyline(self, x_min: float, x_max: float) -> np.ndarray:
+    def polyline(self, x_min: float, x_max: float, seed: int = 0) -> np.ndarray:
         """Ground polyline (N, 2) from x_min to x_max, flat beyond the obstacle."""
-        pts = self.ground_points()
+        pts = self.ground_points(seed)
         head = [[min(x_min, pts[0, 0] - 0.1), pts[0, 1]]]
         tail = [[max(x_max, pts[-1, 0] + 0.1), pts[-1, 1]]]
         return np.vstack([head, pts, tail])
@@ -57,7 +57,7 @@ class FlatTerrain(Terrain):
 
     type: ClassVar[str] = "flat"
 
-    def ground_points(self) -> np.ndarray:
+    def ground_points(self, seed: int = 0) -> np.ndarray:
         return np.array([[self.x, 0.0]])
 
 
@@ -68,7 +68,7 @@ class StepTerrain(Terrain):
     type: ClassVar[str] = "step"
     height: float = field(default=0.08, metadata={"min": 0.0, "max": 0.2, "doc": "m"})
 
-    def ground_points(self) -> np.ndarray:
+    def ground_points(self, seed: int = 0) -> np.ndarray:
         return np.array([[self.x, 0.0], [self.x, self.height]])
 
 
@@ -85,7 +85,7 @@ class SmoothStepTerrain(Terrain):
     ramp: float = field(default=0.10, metadata={"min": 0.005, "max": 2.0, "doc": "m"})
     shape: str = field(default="cosine", metadata={"choices": ("cosine", "linear")})
 
-    def ground_points(self) -> np.ndarray:
+    def ground_points(self, seed: int = 0) -> np.ndarray:
         if self.shape == "linear":
             return np.array([[self.x, 0.0], [self.x + self.ramp, self.height]])
         n = max(int(self.ramp * _SMOOTH_SAMPLES_PER_M), 8)
@@ -101,7 +101,7 @@ class HillTerrain(Terrain):
     height: float = field(default=0.05, metadata={"min": 0.0, "max": 0.3, "doc": "m"})
     length: float = field(default=0.40, metadata={"min": 0.01, "max": 5.0, "doc": "m"})
 
-    def ground_points(self) -> np.ndarray:
+    def ground_points(self, seed: int = 0) -> np.ndarray:
         n = max(int(self.length * _SMOOTH_SAMPLES_PER_M), 16)
         u = np.linspace(0.0, 1.0, n + 1)
         z = self.height * 0.5 * (1.0 - np.cos(2.0 * np.pi * u))
@@ -113,8 +113,8 @@ class StonesTerrain(Terrain):
     """``count`` irregular, asymmetric stones laid along the track from ``x``.
 
     Each stone is a polygon with a randomly placed peak and shoulder, drawn from
-    ``np.random.default_rng(seed)``. ``seed = -1`` means "the run's seed", so seeds of a
-    sweep vary the stones too; the resolved scenario records the seed actually used.
+    ``np.random.default_rng(seed)``. ``seed = -1`` (the default) means "the run's seed",
+    so the seeds of a sweep vary the stones too.
     """
 
     type: ClassVar[str] = "stones"
@@ -122,12 +122,12 @@ class StonesTerrain(Terrain):
     max_height: float = field(default=0.05, metadata={"min": 0.001, "max": 0.2, "doc": "m"})
     seed: int = field(default=-1, metadata={"min": -1, "doc": "-1: use the run seed"})
 
-    def ground_points(self) -> np.ndarray:
-        rng = np.random.default_rng(self.seed)
+    def ground_points(self, seed: int = 0) -> np.ndarray:
+        rng = np.random.default_rng(seed if self.seed < 0 else self.seed)
         pts = []
         cursor = self.x
         for _ in range(self.count):
-            width = rng.uniform(0.06, 0.16)
+            width = rng.uniform(0.10, 0.22)
             height = self.max_height * rng.uniform(0.4, 1.0)
             peak = rng.uniform(0.2, 0.8)
             shoulder = rng.uniform(0.3, 0.9)
@@ -167,7 +167,7 @@ class ProfileTerrain(Terrain):
         if np.any(np.abs(pts[:, 1]) > 1.0):
             raise ValueError("heights must lie within [-1, 1] m")
 
-    def ground_points(self) -> np.ndarray:
+    def ground_points(self, seed: int = 0) -> np.ndarray:
         return np.asarray(self.points, dtype=float)
 
 

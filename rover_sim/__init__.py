@@ -1,0 +1,1 @@
+"""The SMAC rover testbed: MuJoCo simulation, terrains, sensors, runner, metrics and CLI."""

@@ -1,0 +1,68 @@
+"""Ground-truth metrics of a run (SPEC section 5), computed from its log."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rover_sim.terrain import WheelCentrePath
+
+# A rover pitched beyond this has flipped over.
+FLIP_PITCH = np.pi / 3
+
+
+def slip(log: dict, path: WheelCentrePath) -> tuple[np.ndarray, np.ndarray]:
+    """Slip velocity v_s = w r - v_t and slip ratio (T, 6) against the true path.
+
+    v_t is the wheel-centre velocity along the tangent of the true wheel-centre path at the
+    point nearest to the wheel centre.
+    """
+    r = path.radius
+    _, tangent, _ = path.nearest(log["wheel_center_true"])
+    v_t = np.einsum("twk,twk->tw", log["wheel_center_vel"], tangent)
+    v_roll = log["wheel_speed"] * r
+    v_s = v_roll - v_t
+    ratio = v_s / np.maximum(np.maximum(np.abs(v_roll), np.abs(v_t)), 1e-6)
+    return v_s, ratio
+
+
+def traverse(log: dict, span: tuple[float, float], r: float) -> float | None:
+    """Time from the front wheels touching the obstacle to the back wheels clearing it, s.
+
+    None if the back wheels never clear it.
+    """
+    t, x = log["t"], log["wheel_center_true"][..., 0]
+    front, back = x[:, [0, 3]].max(axis=1), x[:, [2, 5]].min(axis=1)
+    started = np.flatnonzero(front >= span[0] - r)
+    cleared = np.flatnonzero(back >= span[1] + r)
+    if not started.size or not cleared.size:
+        return None
+    return float(t[cleared[0]] - t[started[0]])
+
+
+def summarize(log: dict, path: WheelCentrePath, span: tuple[float, float], dt: float) -> dict:
+    """The ground-truth part of summary.json; estimator and tracking figures are added by
+    their own stages."""
+    v_s = log["slip_velocity"]
+    abs_slip = np.abs(v_s)
+    per_wheel = abs_slip.sum(axis=0) * dt
+    power = np.maximum(log["torque"] * log["wheel_speed"], 0.0)
+    max_pitch = float(np.abs(log["chassis_pose"][:, 2]).max())
+    traverse_time = traverse(log, span, path.radius)
+    by_position = {
+        pos: float(abs_slip[:, [i, i + 3]].mean()) for i, pos in enumerate(("front", "middle", "back"))
+    }
+    return {
+        "success": bool(traverse_time is not None and max_pitch < FLIP_PITCH),
+        "traverse_time_s": traverse_time,
+        "slip_mean_abs_mps": float(abs_slip.mean()),
+        "slip_mean_abs_by_position_mps": by_position,
+        "slip_distance_m": float(per_wheel.sum()),
+        "slip_distance_per_wheel_m": per_wheel.tolist(),
+        "slip_ratio_mean_abs": float(np.abs(log["slip_ratio"]).mean()),
+        "energy_J": float(power.sum() * dt),
+        "max_abs_pitch_rad": max_pitch,
+        "distance_m": float(log["chassis_pose"][-1, 0] - log["chassis_pose"][0, 0]),
+        "profile_rmse_m": None,
+        "loc_rmse_m": None,
+        "tracking_rmse_m": None,
+    }
