@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from dm_control import mjcf
 
-from rover_sim import names
+from rover_sim import camera, names
 from rover_sim.materials import Material
 from rover_sim.scenario import Scenario
 
@@ -108,4 +108,5 @@ def build(scenario: Scenario) -> mjcf.RootElement:
     _add_surface(arena, ground_polyline(scenario), scenario)
     frame = arena.attach(load_rover())
     frame.add("freejoint", name=names.ROOT)
+    camera.add_to_arena(arena, scenario)
     return arena

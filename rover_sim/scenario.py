@@ -112,6 +112,10 @@ class CameraConfig:
         default=1.35, metadata={"min": 0.2, "max": 10.0, "doc": "from the left wheel plane, m"}
     )
     fps: float = field(default=25.0, metadata={"min": 1.0, "max": 240.0, "doc": "frames/s"})
+    px_per_cm: float = field(
+        default=5.75,
+        metadata={"min": 0.5, "max": 50.0, "doc": "on the wheel plane at 720 px image height; sets fovy"},
+    )
 
 
 @dataclass(frozen=True)

@@ -213,7 +213,13 @@ class WheelCentrePath:
         )
         x0, x1 = g[0, 0], g[-1, 0]
         breaks = np.unique(breaks[(breaks > x0) & (breaks < x1)])
-        grid = np.union1d(np.linspace(x0, x1, int((x1 - x0) / spacing) + 2), breaks)
+        # Arcs around corners are sampled by angle too: near their vertical ends a uniform
+        # x grid would leave long chords.
+        angles = np.linspace(-np.pi / 2, np.pi / 2, int(np.pi * radius / spacing) + 1)
+        arcs = (g[:, :1] + radius * np.sin(angles)).ravel()
+        arcs = arcs[(arcs > x0) & (arcs < x1)]
+        uniform = np.linspace(x0, x1, int((x1 - x0) / spacing) + 2)
+        grid = np.unique(np.concatenate([uniform, arcs, breaks]))
         eps = 1e-9
         # At every breakpoint take the left and right limits so that jumps (walls)
         # become exact vertical segments of the polyline.

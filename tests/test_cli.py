@@ -1,0 +1,53 @@
+"""The command line as a user calls it."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+EXE = str(Path(sys.executable).with_name("rover-sim"))
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_run_writes_spec_outputs(tmp_path):
+    out = tmp_path / "run"
+    p = cli("run", "step_carpet", "--seed", "3", "--set", "duration=2", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seed"] == 3 and summary["controller"] == "fixed"
+    with np.load(out / "log.npz") as log:
+        assert log["wheel_center_true"].shape == (100, 6, 2)
+    resolved = (out / "scenario.toml").read_text()
+    assert "duration = 2.0" in resolved and "seed = 3" in resolved
+    # The resolved scenario reruns to the same summary.
+    again = tmp_path / "again"
+    assert cli("run", str(out / "scenario.toml"), "--out", str(again)).returncode == 0
+    summary2 = json.loads((again / "summary.json").read_text())
+    assert summary2["slip_distance_m"] == summary["slip_distance_m"]
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["run", "no_such_scenario"], "no such scenario"),
+        (["run", "step_carpet", "--set", "terrain.type=lava"], "unknown terrain 'lava'"),
+        (["run", "step_carpet", "--set", "rover.speed=-1"], "rover.speed: expected a value in"),
+        (["run", "step_carpet", "--controller", "pid"], "controller.type: expected one of"),
+        (["run", "step_carpet", "--set", "bogus"], "expected key=value"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, fragment):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("previous")
+    p = cli(*args, "--out", str(out))
+    assert p.returncode == 2
+    assert fragment in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+    assert (out / "summary.json").read_text() == "previous"

@@ -1,0 +1,84 @@
+"""The rover model: SPEC section 2 names, SPEC section 3 geometry, every scenario steps."""
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from rover_sim import names, scenario
+from rover_sim.arena import MODEL_PATH
+from rover_sim.simulation import Simulation
+from smac.measurement import WHEELS
+
+SCENARIOS = sorted(Path(scenario.SCENARIO_DIR).glob("*.toml"))
+
+
+@pytest.fixture(scope="module")
+def rover():
+    return mujoco.MjModel.from_xml_path(str(MODEL_PATH))
+
+
+def _names(model, kind, count):
+    return {mujoco.mj_id2name(model, kind, i) for i in range(count)}
+
+
+def test_spec_names(rover):
+    obj = mujoco.mjtObj
+    bodies = _names(rover, obj.mjOBJ_BODY, rover.nbody)
+    joints = _names(rover, obj.mjOBJ_JOINT, rover.njnt)
+    hinges = {"bogie_left", "bogie_right", "bogie_rear"} | {f"wheel_{w}" for w in WHEELS}
+    assert hinges | {"chassis"} <= bodies
+    assert joints == hinges | {"root"}
+    assert rover.jnt_type[rover.joint("root").id] == mujoco.mjtJoint.mjJNT_FREE
+    assert rover.body(rover.joint("root").bodyid[0]).name == "chassis"
+    assert _names(rover, obj.mjOBJ_ACTUATOR, rover.nu) == {f"motor_{w}" for w in WHEELS}
+    sites = _names(rover, obj.mjOBJ_SITE, rover.nsite)
+    assert {"imu"} | {f"marker_{w}" for w in WHEELS} <= sites
+    assert tuple(names.MOTORS) == tuple(f"motor_{w}" for w in WHEELS)
+
+
+def test_motors_are_torque_limited_velocity_servos(rover):
+    for i in range(rover.nu):
+        joint = rover.joint(rover.actuator_trnid[i, 0]).name
+        assert rover.actuator(i).name == "motor_" + joint.removeprefix("wheel_")
+        assert rover.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE  # -kv * qvel
+        assert rover.actuator_forcelimited[i] and rover.actuator_forcerange[i, 1] > 0
+
+
+def test_every_element_that_tests_or_tools_use_has_a_name(rover):
+    for i in range(rover.nsensor):
+        assert rover.sensor(i).name
+    for i in range(1, rover.nbody):
+        assert rover.body(i).name
+
+
+def test_wheels_collide_only_with_ground(rover):
+    wheel_geoms = [g for g in range(rover.ngeom) if rover.geom_contype[g] or rover.geom_conaffinity[g]]
+    for a in wheel_geoms:
+        for b in wheel_geoms:
+            collide = (rover.geom_contype[a] & rover.geom_conaffinity[b]) or (
+                rover.geom_contype[b] & rover.geom_conaffinity[a]
+            )
+            assert not collide, "rover parts must not collide with each other"
+
+
+def test_geometry_is_read_from_model_and_matches_spec():
+    sim = Simulation(scenario.from_dict({"duration": 1.0}))
+    g = sim.geometry
+    assert g.wheel_radius == pytest.approx(0.065)
+    assert g.l_front == pytest.approx(0.24)
+    assert g.l_back == pytest.approx(0.24)
+    assert g.alpha0 == pytest.approx(0.0)
+    assert 2 * g.back_dy == pytest.approx(0.36)
+    assert 5.5 < sim.model.body_subtreemass[sim.chassis_id] < 6.5
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_every_scenario_compiles_and_steps_under_random_controls(path):
+    scn = scenario.load(path)
+    sim = Simulation(scn)
+    rng = np.random.default_rng(0)
+    for _ in range(int(1.0 / scn.control_dt)):
+        sim.step(rng.uniform(-2, 2, 6), scn.substeps)  # raises on any MuJoCo warning
+    assert np.isfinite(sim.data.qpos).all()

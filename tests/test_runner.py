@@ -1,0 +1,77 @@
+"""The closed-loop runner: log contents, determinism, health checks."""
+
+import numpy as np
+import pytest
+
+from rover_sim import scenario
+from rover_sim.runner import run
+from rover_sim.simulation import Simulation, SimulationError
+
+SHORT = ["duration=3"]
+
+
+@pytest.fixture(scope="module")
+def result():
+    return run(scenario.load("step_carpet", SHORT))
+
+
+def test_log_has_spec_keys_and_shapes(result):
+    log, n = result.log, 150
+    shapes = {
+        "t": (n,), "wheel_center_true": (n, 6, 2), "wheel_speed_cmd": (n, 6), "wheel_speed": (n, 6),
+        "slip_velocity": (n, 6), "torque": (n, 6), "meas_pitch": (n,), "meas_bogie": (n, 3),
+        "meas_wheel_angle": (n, 6),
+    }
+    for key, shape in shapes.items():
+        assert log[key].shape == shape, key
+        assert np.isfinite(log[key]).all(), key
+    np.testing.assert_allclose(np.diff(log["t"]), 0.02, atol=1e-9)
+
+
+def test_summary_has_spec_keys(result):
+    keys = {
+        "scenario", "controller", "seed", "sim_time_s", "wall_time_s", "success",
+        "traverse_time_s", "slip_mean_abs_mps", "slip_distance_m", "energy_J",
+        "max_abs_pitch_rad", "profile_rmse_m", "loc_rmse_m", "tracking_rmse_m",
+    }
+    assert keys <= set(result.summary)
+    assert result.summary["sim_time_s"] == pytest.approx(3.0)
+
+
+def test_fixed_controller_commands_speed_over_radius_and_rover_moves(result):
+    np.testing.assert_allclose(result.log["wheel_speed_cmd"], 0.03 / 0.065)
+    assert result.summary["distance_m"] == pytest.approx(0.09, rel=0.1)
+    # Rolling on flat carpet: little slip, and the slip metric agrees with the kinematics.
+    assert np.abs(result.log["slip_velocity"][50:]).mean() < 0.003
+
+
+def test_same_scenario_and_seed_give_identical_summary(result):
+    again = run(scenario.load("step_carpet", SHORT))
+    a = {k: v for k, v in result.summary.items() if k not in ("wall_time_s", "real_time_factor")}
+    b = {k: v for k, v in again.summary.items() if k not in ("wall_time_s", "real_time_factor")}
+    assert a == b
+    np.testing.assert_array_equal(result.log["meas_bogie"], again.log["meas_bogie"])
+
+
+def test_seed_changes_sensor_noise_only(result):
+    other = run(scenario.load("step_carpet", SHORT), seed=5)
+    assert other.summary["seed"] == 5
+    assert not np.array_equal(other.log["meas_pitch"], result.log["meas_pitch"])
+
+
+def test_energy_is_positive_motor_work(result):
+    power = np.maximum(result.log["torque"] * result.log["wheel_speed"], 0).sum(axis=1)
+    assert result.summary["energy_J"] == pytest.approx(power.sum() * 0.02)
+    assert result.summary["energy_J"] > 0
+
+
+def test_sensor_dropout_gives_nan_readings_not_a_crash():
+    out = run(scenario.load("step_carpet", SHORT + ["sensors.dropout=0.2"]))
+    assert np.isnan(out.log["meas_bogie"]).mean() == pytest.approx(0.2, abs=0.05)
+
+
+def test_unstable_simulation_raises_naming_time_and_cause():
+    sim = Simulation(scenario.load("step_carpet", SHORT))
+    sim.step(np.zeros(6), 10)
+    with pytest.raises(SimulationError, match=r"at t = 0\.0[0-9]+ s: .*(warning|non-finite)"):
+        sim.step(np.full(6, np.nan), 1)

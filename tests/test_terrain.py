@@ -1,0 +1,76 @@
+"""Terrains and the true wheel-centre path."""
+
+import numpy as np
+import pytest
+
+from rover_sim import scenario
+from rover_sim.runner import run
+from rover_sim.terrain import TERRAINS, StepTerrain, WheelCentrePath
+
+R = 0.065
+
+
+def analytic_step_path(x, x_step, h, r):
+    """SPEC section 1: flat at r, wall at x_step - r up to h, quarter arc, flat at h + r."""
+    z = np.full_like(x, r)
+    arc = (x >= x_step - r) & (x <= x_step)
+    z[arc] = h + np.sqrt(r**2 - (x[arc] - x_step) ** 2)
+    z[x > x_step] = h + r
+    return z
+
+
+def test_sharp_step_path_equals_analytic():
+    path = WheelCentrePath(StepTerrain(x=0.5, height=0.08).polyline(-1, 2), R)
+    x = np.linspace(-0.5, 1.5, 4001)
+    np.testing.assert_allclose(path.height(x), analytic_step_path(x, 0.5, 0.08, R), atol=1e-12)
+    wall = path.points[np.abs(path.points[:, 0] - (0.5 - R)) < 1e-12]
+    assert wall[:, 1].min() == pytest.approx(R) and wall[:, 1].max() >= 0.08 - 1e-9
+    # The polyline is ordered along the curve: arclength grows, x never decreases.
+    assert np.all(np.diff(path.points[:, 0]) >= -1e-12)
+
+
+@pytest.mark.parametrize("kind", sorted(TERRAINS))
+def test_path_keeps_distance_r_from_ground(kind):
+    cls = TERRAINS[kind]
+    terrain = cls(points=((0.0, 0.0), (0.5, 0.0), (0.5, 0.04), (0.8, 0.1), (1.2, 0.02))) if kind == "profile" else cls(x=0.5)
+    ground = terrain.polyline(-0.5, 2.0, seed=3)
+    path = WheelCentrePath(ground, R)
+    # Every path point is at distance >= r from every ground point, and == r from one.
+    seg_a, seg_b = ground[:-1], ground[1:]
+    pts = path.points[::7]
+    ab = seg_b - seg_a
+    u = np.clip(np.einsum("pk,sk->ps", pts, ab) - np.einsum("sk,sk->s", seg_a, ab), 0, None)
+    u = np.clip(u / np.maximum(np.einsum("sk,sk->s", ab, ab), 1e-18), 0, 1)
+    proj = seg_a[None] + u[..., None] * ab[None]
+    dist = np.linalg.norm(pts[:, None] - proj, axis=2).min(axis=1)
+    # Chords of the 1 mm sampling deviate from the arcs by a few micrometres.
+    np.testing.assert_allclose(dist, R, atol=1e-5)
+
+
+def test_nearest_tangent_on_wall_points_up():
+    path = WheelCentrePath(StepTerrain(x=0.5, height=0.08).polyline(-1, 2), R)
+    d, t, _ = path.nearest(np.array([[0.5 - R, 0.07], [0.0, R]]))
+    np.testing.assert_allclose(d, 0, atol=1e-9)
+    np.testing.assert_allclose(t, [[0, 1], [1, 0]], atol=1e-9)
+
+
+def test_stones_are_seeded_and_irregular():
+    stones = TERRAINS["stones"](x=0.4, count=3)
+    a, b = stones.ground_points(1), stones.ground_points(2)
+    assert not np.array_equal(a, b)
+    np.testing.assert_array_equal(a, stones.ground_points(1))
+    pinned = TERRAINS["stones"](x=0.4, count=3, seed=7)
+    np.testing.assert_array_equal(pinned.ground_points(1), pinned.ground_points(2))
+
+
+def test_simulated_wheel_follows_true_path_where_not_slipping():
+    scn = scenario.load("step_carpet", ["duration=14"])  # the front wheels climb the step
+    result = run(scn)
+    log = result.log
+    path = WheelCentrePath(log["ground"], R)
+    dist, _, _ = path.nearest(log["wheel_center_true"])
+    rolling = np.abs(log["slip_ratio"]) < 0.05
+    assert rolling[:, 0].sum() > 100
+    assert dist[rolling].max() < 0.002
+    # The front wheel did go over the step.
+    assert log["wheel_center_true"][-1, 0, 1] > 0.08 + R - 0.003
