@@ -18,8 +18,9 @@ from rover_sim import arena, metrics
 from rover_sim.controllers import make_controller
 from rover_sim.scenario import Scenario
 from rover_sim.sensors import SensorModel
-from rover_sim.simulation import Simulation
+from rover_sim.simulation import Simulation, pitch_from_quat
 from rover_sim.terrain import WheelCentrePath
+from smac.measurement import Measurement
 
 
 @dataclass
@@ -30,41 +31,53 @@ class RunResult:
 
 
 class Log:
-    """Preallocated arrays, one row per control step (SPEC section 7 names)."""
+    """One row per control step: the raw sensordata (rover and truth sensors), qpos, the
+    command and the measurements the controller saw. :meth:`arrays` derives the SPEC
+    section 7 arrays from it, vectorized, after the run."""
 
-    def __init__(self, n: int, nq: int):
-        shapes = {
-            "t": (),
-            "wheel_center_true": (6, 2),
-            "wheel_center_vel": (6, 2),
-            "chassis_pose": (3,),
-            "bogie_true": (3,),
-            "wheel_speed_cmd": (6,),
-            "wheel_speed": (6,),
-            "torque": (6,),
-            "meas_pitch": (),
-            "meas_bogie": (3,),
-            "meas_wheel_angle": (6,),
-            "meas_wheel_rate": (6,),
-            "qpos": (nq,),
+    def __init__(self, sim: Simulation, n: int):
+        self.sim = sim
+        m = sim.model
+        self.t = np.zeros(n)
+        self.sensordata = np.zeros((n, m.nsensordata))
+        self.qpos = np.zeros((n, m.nq))
+        self.cmd = np.zeros((n, 6))
+        self.meas = np.zeros((n, 16))  # pitch, 3 bogies, 6 angles, 6 rates
+
+    def record(self, k: int, sensordata: np.ndarray, meas: Measurement, cmd: np.ndarray) -> None:
+        self.t[k] = meas.t
+        self.sensordata[k] = sensordata
+        self.qpos[k] = self.sim.data.qpos
+        self.cmd[k] = cmd
+        row = self.meas[k]
+        row[0] = meas.pitch
+        row[1:4] = meas.bogie
+        row[4:10] = meas.wheel_angle
+        row[10:] = meas.wheel_rate
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        sim, sd = self.sim, self.sensordata
+        n = len(self.t)
+        pos = sd[:, sim.s_wheel_pos].reshape(n, 6, 3)
+        vel = sd[:, sim.s_wheel_vel].reshape(n, 6, 3)
+        chassis = sd[:, sim.s_chassis_pos]
+        return {
+            "t": self.t,
+            "wheel_center_true": pos[..., ::2],
+            "wheel_center_vel": vel[..., ::2],
+            "chassis_pose": np.column_stack(
+                [chassis[:, 0], chassis[:, 2], pitch_from_quat(sd[:, sim.s_chassis_quat])]
+            ),
+            "bogie_true": sd[:, sim.s_bogie],
+            "wheel_speed_cmd": self.cmd,
+            "wheel_speed": sd[:, sim.s_wheel_rate],
+            "torque": sd[:, sim.s_torque],
+            "meas_pitch": self.meas[:, 0],
+            "meas_bogie": self.meas[:, 1:4],
+            "meas_wheel_angle": self.meas[:, 4:10],
+            "meas_wheel_rate": self.meas[:, 10:],
+            "qpos": self.qpos,
         }
-        self.arrays = {k: np.full((n, *s), np.nan) for k, s in shapes.items()}
-
-    def record(self, k: int, sim: Simulation, meas, cmd: np.ndarray) -> None:
-        a, d = self.arrays, sim.data
-        a["t"][k] = meas.t
-        a["wheel_center_true"][k] = sim.wheel_centres()[:, ::2]
-        a["wheel_center_vel"][k] = sim.wheel_centre_velocities()[:, ::2]
-        a["chassis_pose"][k] = sim.chassis_pose()
-        a["bogie_true"][k] = sim.sensor(sim.s_bogie)
-        a["wheel_speed_cmd"][k] = cmd
-        a["wheel_speed"][k] = d.qvel[sim.wheel_dof]
-        a["torque"][k] = d.actuator_force[sim.actuator]
-        a["meas_pitch"][k] = meas.pitch
-        a["meas_bogie"][k] = meas.bogie
-        a["meas_wheel_angle"][k] = meas.wheel_angle
-        a["meas_wheel_rate"][k] = meas.wheel_rate
-        a["qpos"][k] = d.qpos
 
 
 def with_seed(scenario: Scenario, seed: int | None) -> Scenario:
@@ -80,7 +93,8 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
     wall_start = time.perf_counter()
     rng = np.random.default_rng(scenario.seed)
     sim = Simulation(scenario)
-    sensors = SensorModel(scenario.sensors, rng)
+    n = scenario.n_control_steps
+    sensors = SensorModel(scenario.sensors, sim, n, rng)
     controller = make_controller(scenario, sim)
     substeps = scenario.substeps
 
@@ -89,21 +103,21 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
         sim.step(still, substeps)
     sim.data.time = 0.0
 
-    n = scenario.n_control_steps
-    log = Log(n, sim.model.nq)
+    log = Log(sim, n)
     bar = tqdm(
         total=n, disable=not progress, delay=2.0, mininterval=0.5, unit="step",
         desc=f"{scenario.name} [{scenario.controller.type}]", leave=False,
     )
     with bar:
         for k in range(n):
-            meas = sensors.measure(sim)
+            sensordata = sim.sense()
+            meas = sensors.measure(k, sim.time, sensordata)
             cmd = controller.command(meas)
-            log.record(k, sim, meas, cmd)
-            sim.step(cmd, substeps)
+            log.record(k, sensordata, meas, cmd)
+            sim.act(cmd, substeps)
             bar.update()
 
-    logs = log.arrays
+    logs = log.arrays()
     ground = arena.ground_polyline(scenario)
     path = WheelCentrePath(ground, sim.geometry.wheel_radius)
     logs["slip_velocity"], logs["slip_ratio"] = metrics.slip(logs, path)

@@ -1,8 +1,9 @@
 """The rover's proprioceptive sensors: simulator readings plus seeded noise.
 
 IMU pitch and bogie angles get white Gaussian noise, encoders are quantised to whole
-ticks, and any reading may drop out (NaN) with probability ``dropout``, so that
-estimators can be tested against failing sensors.
+ticks (and may get rate noise), and any reading may drop out (NaN) with probability
+``dropout``, so that estimators can be tested against failing sensors. The noise of a
+whole run is drawn up front from the run's generator: same seed, same noise.
 """
 
 from __future__ import annotations
@@ -10,33 +11,33 @@ from __future__ import annotations
 import numpy as np
 
 from rover_sim.scenario import SensorConfig
-from rover_sim.simulation import Simulation
+from rover_sim.simulation import Simulation, pitch_from_quat
 from smac.measurement import Measurement
 
 
 class SensorModel:
-    def __init__(self, config: SensorConfig, rng: np.random.Generator):
-        self.config = config
-        self.rng = rng
+    def __init__(self, config: SensorConfig, sim: Simulation, n: int, rng: np.random.Generator):
+        self.sim = sim
         self.tick = 2 * np.pi / config.encoder_ticks if config.encoder_ticks else 0.0
+        self.pitch_noise = config.pitch_noise * rng.standard_normal(n)
+        self.bogie_noise = config.bogie_noise * rng.standard_normal((n, 3))
+        self.rate_noise = config.rate_noise * rng.standard_normal((n, 6))
+        # One column per reading: pitch, 3 bogies, 6 angles, 6 rates.
+        self.dropped = rng.random((n, 16)) < config.dropout if config.dropout > 0 else None
 
-    def _drop(self, values: np.ndarray) -> np.ndarray:
-        if self.config.dropout > 0:
-            values = np.where(self.rng.random(values.shape) < self.config.dropout, np.nan, values)
-        return values
-
-    def measure(self, sim: Simulation) -> Measurement:
-        c, rng = self.config, self.rng
-        pitch = sim.pitch() + c.pitch_noise * rng.standard_normal()
-        bogie = sim.sensor(sim.s_bogie) + c.bogie_noise * rng.standard_normal(3)
-        angle = sim.sensor(sim.s_wheel_angle)
+    def measure(self, k: int, t: float, sensordata: np.ndarray) -> Measurement:
+        """The measurement record of control step ``k`` from this instant's sensordata."""
+        sim = self.sim
+        pitch = float(pitch_from_quat(sensordata[sim.s_quat])) + self.pitch_noise[k]
+        bogie = sensordata[sim.s_bogie] + self.bogie_noise[k]
+        angle = sensordata[sim.s_wheel_angle]
         if self.tick:
             angle = np.floor(angle / self.tick) * self.tick
-        rate = sim.sensor(sim.s_wheel_rate) + c.rate_noise * rng.standard_normal(6)
-        return Measurement(
-            t=sim.time,
-            pitch=float(self._drop(np.array(pitch))),
-            bogie=self._drop(bogie),
-            wheel_angle=self._drop(angle),
-            wheel_rate=self._drop(rate),
-        )
+        rate = sensordata[sim.s_wheel_rate] + self.rate_noise[k]
+        if self.dropped is not None:
+            drop = self.dropped[k]
+            pitch = np.nan if drop[0] else pitch
+            bogie = np.where(drop[1:4], np.nan, bogie)
+            angle = np.where(drop[4:10], np.nan, angle)
+            rate = np.where(drop[10:], np.nan, rate)
+        return Measurement(t=t, pitch=pitch, bogie=bogie, wheel_angle=angle, wheel_rate=rate)

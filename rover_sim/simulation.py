@@ -1,7 +1,11 @@
 """The physics: owns MjModel/MjData, every MuJoCo read, and the health checks.
 
 Named readouts are resolved once to index arrays at construction (names come from
-``rover_sim.names``), so the per-step reads are plain numpy slicing.
+``rover_sim.names``), so per-step reads are plain numpy slicing. A control step is
+:meth:`Simulation.sense` (MuJoCo's ``mj_step1``: positions, velocities and sensors at the
+current instant) followed by :meth:`Simulation.act` (``mj_step2`` with the new command,
+then the remaining physics steps), so measurements are exactly those of the control
+instant and nothing is computed twice.
 """
 
 from __future__ import annotations
@@ -10,54 +14,64 @@ import mujoco
 import numpy as np
 
 from rover_sim import arena, names
-from rover_sim.scenario import Scenario
 from smac.geometry import RoverGeometry
+
+_OBJ = mujoco.mjtObj
 
 
 class SimulationError(RuntimeError):
     """The simulation went unstable; the message names the simulated time and cause."""
 
 
-def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, element_names) -> np.ndarray:
-    ids = [mujoco.mj_name2id(model, kind, names.scoped(n)) for n in element_names]
-    missing = [n for n, i in zip(element_names, ids) if i < 0]
-    if missing:
-        raise KeyError(f"model lacks {kind.name} {missing}")
-    return np.array(ids)
+def pitch_from_quat(quat: np.ndarray) -> np.ndarray:
+    """Pitch (rad, positive nose-up) of the body x axis from (..., 4) quaternions (w, x, y, z)."""
+    quat = np.asarray(quat)
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    fz = 2.0 * (x * z - w * y)  # world z component of the body x axis
+    fx = 1.0 - 2.0 * (y * y + z * z)
+    fy = 2.0 * (x * y + w * z)
+    return np.arctan2(fz, np.hypot(fx, fy))
 
 
 class Simulation:
     """One scene: the rover on the scenario's terrain."""
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario):
         self.scenario = scenario
         scene = arena.build(scenario)
         self.model = mujoco.MjModel.from_xml_string(scene.to_xml_string(), scene.get_assets())
         self.data = mujoco.MjData(self.model)
         m = self.model
-        body, joint, sensor = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_SENSOR
-        self.chassis_id = _ids(m, body, [names.CHASSIS])[0]
-        self.wheel_body = _ids(m, body, names.WHEEL_JOINTS)
-        self.wheel_dof = m.jnt_dofadr[_ids(m, joint, names.WHEEL_JOINTS)]
-        self.bogie_joint = _ids(m, joint, names.BOGIES)
-        self.actuator = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, names.MOTORS)
-        root = mujoco.mj_name2id(m, joint, names.ROOT_ATTACHED)
-        self.root_qpos = m.jnt_qposadr[root]
-
-        def sensor_slice(sensor_names) -> np.ndarray:
-            ids = _ids(m, sensor, sensor_names)
-            return np.concatenate([np.arange(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i]) for i in ids])
-
-        self.s_quat = sensor_slice([names.SENSOR_QUAT])
-        self.s_bogie = sensor_slice(names.SENSOR_BOGIE)
-        self.s_wheel_angle = sensor_slice(names.SENSOR_WHEEL_ANGLE)
-        self.s_wheel_rate = sensor_slice(names.SENSOR_WHEEL_RATE)
-        self.s_torque = sensor_slice(names.SENSOR_TORQUE)
+        self.chassis_id = self._id(_OBJ.mjOBJ_BODY, names.scoped(names.CHASSIS))
+        self.wheel_body = np.array([self._id(_OBJ.mjOBJ_BODY, names.scoped(n)) for n in names.WHEEL_JOINTS])
+        self.bogie_joint = np.array([self._id(_OBJ.mjOBJ_JOINT, names.scoped(n)) for n in names.BOGIES])
+        self.actuator = np.array([self._id(_OBJ.mjOBJ_ACTUATOR, names.scoped(n)) for n in names.MOTORS])
+        self.root_qpos = m.jnt_qposadr[self._id(_OBJ.mjOBJ_JOINT, names.ROOT_ATTACHED)]
+        scoped = names.scoped
+        # Index arrays into sensordata.
+        self.s_quat = self._sensor([scoped(names.SENSOR_QUAT)])
+        self.s_bogie = self._sensor([scoped(n) for n in names.SENSOR_BOGIE])
+        self.s_wheel_angle = self._sensor([scoped(n) for n in names.SENSOR_WHEEL_ANGLE])
+        self.s_wheel_rate = self._sensor([scoped(n) for n in names.SENSOR_WHEEL_RATE])
+        self.s_torque = self._sensor([scoped(n) for n in names.SENSOR_TORQUE])
+        self.s_wheel_pos = self._sensor(names.TRUTH_WHEEL_POS)
+        self.s_wheel_vel = self._sensor(names.TRUTH_WHEEL_VEL)
+        self.s_chassis_pos = self._sensor([names.TRUTH_CHASSIS_POS])
+        self.s_chassis_quat = self._sensor([names.TRUTH_CHASSIS_QUAT])
         self.geometry = self._geometry()
-        self._warnings = np.zeros(len(self.data.warning), dtype=int)
         self.reset()
 
-    # ------------------------------------------------------------------ set-up
+    def _id(self, kind: mujoco.mjtObj, name: str) -> int:
+        i = mujoco.mj_name2id(self.model, kind, name)
+        if i < 0:
+            raise KeyError(f"the scene has no {kind.name.removeprefix('mjOBJ_').lower()} {name!r}")
+        return i
+
+    def _sensor(self, sensor_names) -> np.ndarray:
+        m = self.model
+        ids = [self._id(_OBJ.mjOBJ_SENSOR, n) for n in sensor_names]
+        return np.concatenate([np.arange(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i]) for i in ids])
+
     def _geometry(self) -> RoverGeometry:
         """Side-plane geometry read off the compiled model at zero joint angles."""
         m, d = self.model, mujoco.MjData(self.model)
@@ -90,57 +104,49 @@ class Simulation:
         q = self.data.qpos
         q[self.root_qpos : self.root_qpos + 3] = [x0, 0.0, ground_z + 1e-3]
         mujoco.mj_forward(self.model, self.data)
-        self._warnings[:] = [w.number for w in self.data.warning]
+        self._warnings = self.data.warning.number.copy()
 
     # ------------------------------------------------------------------ stepping
     def step(self, ctrl: np.ndarray, nstep: int) -> None:
         """Apply wheel-speed commands (rad/s) and advance ``nstep`` physics steps."""
+        t_start = self.data.time
+        self.data.ctrl[self.actuator] = ctrl
+        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        self.check(t_start)
+
+    def sense(self) -> np.ndarray:
+        """Evaluate the state and sensors at the current instant; returns ``sensordata``.
+
+        Position- and velocity-stage sensors (all of the rover's but the motor torques)
+        are exact for this instant; torques are those of the last physics step.
+        """
+        mujoco.mj_step1(self.model, self.data)
+        return self.data.sensordata
+
+    def act(self, ctrl: np.ndarray, nstep: int) -> None:
+        """After :meth:`sense`: apply the command and finish ``nstep`` physics steps."""
         d = self.data
+        t_start = d.time
         d.ctrl[self.actuator] = ctrl
-        mujoco.mj_step(self.model, d, nstep=nstep)
-        self.check()
+        mujoco.mj_step2(self.model, d)
+        if nstep > 1:
+            mujoco.mj_step(self.model, d, nstep=nstep - 1)
+        self.check(t_start)
 
-    def check(self) -> None:
-        """Raise :class:`SimulationError` on any new MuJoCo warning or non-finite state."""
+    def check(self, t_start: float | None = None) -> None:
+        """Raise :class:`SimulationError` on any new MuJoCo warning.
+
+        MuJoCo's own checks flag NaN, Inf or huge values in qpos, qvel and qacc at every
+        step (and reset the state and its clock), so a warning count is all there is to
+        watch; the time reported is that of the start of the step that failed.
+        """
         d = self.data
-        counts = np.array([w.number for w in d.warning])
-        new = np.flatnonzero(counts > self._warnings)
-        if new.size:
-            kinds = ", ".join(mujoco.mjtWarning(i).name for i in new)
-            raise SimulationError(f"simulation unstable at t = {d.time:.3f} s: MuJoCo warning {kinds}")
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            raise SimulationError(f"simulation unstable at t = {d.time:.3f} s: non-finite state")
+        counts = d.warning.number
+        if (counts > self._warnings).any():
+            t = d.time if t_start is None else t_start
+            kinds = ", ".join(mujoco.mjtWarning(i).name for i in np.flatnonzero(counts > self._warnings))
+            raise SimulationError(f"simulation unstable at t = {t:.3f} s: MuJoCo warning {kinds}")
 
-    # ------------------------------------------------------------------ readouts
     @property
     def time(self) -> float:
         return float(self.data.time)
-
-    def sensor(self, index: np.ndarray) -> np.ndarray:
-        return self.data.sensordata[index]
-
-    def pitch(self) -> float:
-        """True chassis pitch from the IMU orientation, rad, positive nose-up."""
-        w, x, y, z = self.data.sensordata[self.s_quat]
-        # World z component of the body x axis, against its horizontal length.
-        fz = 2.0 * (x * z - w * y)
-        fx = 1.0 - 2.0 * (y * y + z * z)
-        fy = 2.0 * (x * y + w * z)
-        return float(np.arctan2(fz, np.hypot(fx, fy)))
-
-    def wheel_centres(self) -> np.ndarray:
-        """(6, 3) true wheel centre positions, world, m."""
-        return self.data.xpos[self.wheel_body]
-
-    def wheel_centre_velocities(self) -> np.ndarray:
-        """(6, 3) true wheel centre linear velocities, world, m/s."""
-        d = self.data
-        # cvel is [angular, linear] about the centre of mass of the body's kinematic tree.
-        cvel = d.cvel[self.wheel_body]
-        offset = d.xpos[self.wheel_body] - d.subtree_com[self.model.body_rootid[self.wheel_body]]
-        return cvel[:, 3:] + np.cross(cvel[:, :3], offset)
-
-    def chassis_pose(self) -> np.ndarray:
-        """(x, z, pitch) of the chassis, m, m, rad."""
-        p = self.data.xpos[self.chassis_id]
-        return np.array([p[0], p[2], self.pitch()])

@@ -281,13 +281,9 @@ class WheelCentrePath:
 
 def _densify(pts: np.ndarray, spacing: float) -> np.ndarray:
     """Insert points so that no segment is longer than ``spacing``; drop duplicates."""
-    seg = np.diff(pts, axis=0)
-    length = np.linalg.norm(seg, axis=1)
-    keep = np.concatenate([[True], length > 1e-12])
-    pts = pts[keep]
+    pts = pts[np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-12])]
     seg = np.diff(pts, axis=0)
     n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / spacing).astype(int), 1)
-    out = [pts[:1]]
-    for a, d, k in zip(pts[:-1], seg, n):
-        out.append(a + d * (np.arange(1, k + 1) / k)[:, None])
-    return np.vstack(out)
+    start = np.repeat(np.arange(len(seg)), n)
+    frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + 1) / np.repeat(n, n)
+    return np.vstack([pts[:1], pts[start] + seg[start] * frac[:, None]])
