@@ -106,7 +106,22 @@ def build(scenario: Scenario) -> mjcf.RootElement:
     arena.visual.headlight.diffuse = [0.6, 0.6, 0.6]
     arena.worldbody.add("light", pos=[0, -1, 3], dir=[0, 0.3, -1], directional=True, castshadow=False)
     _add_surface(arena, ground_polyline(scenario), scenario)
-    frame = arena.attach(load_rover())
+    rover = load_rover()
+    frame = arena.attach(rover)
     frame.add("freejoint", name=names.ROOT)
+    _add_truth_sensors(arena, rover)
     camera.add_to_arena(arena, scenario)
     return arena
+
+
+def _add_truth_sensors(arena: mjcf.RootElement, rover: mjcf.RootElement) -> None:
+    """Ground-truth readouts, evaluated by MuJoCo with the rover's own sensors, so that one
+    copy of ``sensordata`` per control step logs everything. They belong to the scene,
+    not to the rover: no real rover has them."""
+    for wheel in names.WHEEL_JOINTS:
+        body = rover.find("body", wheel)
+        arena.sensor.add("framepos", name=f"truth_{wheel}_pos", objtype="body", objname=body)
+        arena.sensor.add("framelinvel", name=f"truth_{wheel}_vel", objtype="body", objname=body)
+    chassis = rover.find("body", names.CHASSIS)
+    arena.sensor.add("framepos", name="truth_chassis_pos", objtype="body", objname=chassis)
+    arena.sensor.add("framequat", name="truth_chassis_quat", objtype="body", objname=chassis)
