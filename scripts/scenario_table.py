@@ -1,0 +1,68 @@
+"""Run every shipped scenario once and print a Markdown table of its summary figures.
+
+    python scripts/scenario_table.py [--controller fixed] [--seed 0] [SCENARIO ...]
+
+Columns that a run did not compute (estimator, tracking) are shown as "–". Sinkage is how
+far the middle wheels sit below the true wheel-centre path on the flat start (t = 1-3 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from rover_sim import scenario  # noqa: E402
+from rover_sim.runner import run  # noqa: E402
+
+COLUMNS = [
+    ("success", "success", "{}"),
+    ("traverse_time_s", "traverse (s)", "{:.1f}"),
+    ("slip_distance_m", "slip distance (m)", "{:.3f}"),
+    ("slip_mean_abs_mps", "mean abs slip (mm/s)", "{:.2f}", 1000.0),
+    ("energy_J", "energy (J)", "{:.2f}"),
+    ("max_abs_pitch_rad", "max pitch (rad)", "{:.3f}"),
+    ("profile_rmse_m", "profile RMSE (mm)", "{:.1f}", 1000.0),
+    ("loc_rmse_m", "loc RMSE (mm)", "{:.1f}", 1000.0),
+    ("real_time_factor", "real-time factor", "{:.0f}"),
+]
+
+
+def sinkage_mm(log: dict) -> float:
+    t = log["t"]
+    flat = (t > 1.0) & (t < 3.0)
+    centres = log["wheel_center_true"][flat][:, [1, 4]]
+    path = log["path_true"]
+    true_z = np.interp(centres[..., 0], path[:, 0], path[:, 1])
+    return float((true_z - centres[..., 1]).mean() * 1000.0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenarios", nargs="*")
+    parser.add_argument("--controller", default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    names = args.scenarios or sorted(p.stem for p in scenario.SCENARIO_DIR.glob("*.toml"))
+    header = ["scenario", *(c[1] for c in COLUMNS), "sinkage (mm)"]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for name in names:
+        overrides = [f"controller.type={args.controller}"] if args.controller else []
+        result = run(scenario.load(name, overrides), seed=args.seed)
+        cells = [name]
+        for key, _, fmt, *scale in COLUMNS:
+            value = result.summary.get(key)
+            if value is None:
+                cells.append("–")
+            else:
+                cells.append(fmt.format(value * scale[0] if scale else value))
+        cells.append(f"{sinkage_mm(result.log):.1f}")
+        print("| " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
