@@ -12,6 +12,7 @@ A *path* is a wheel-centre path given as a polyline ``(px, pz)`` of 1-D arrays w
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -31,13 +32,22 @@ def side_sign(side: str | int) -> float:
     raise ValueError(f"side must be 'left'/'right' or 0/1, got {side!r}")
 
 
+def _trig(a):
+    if isinstance(a, float):
+        return math.cos(a), math.sin(a)
+    return np.cos(a), np.sin(a)
+
+
 def front_relative(geom: RoverGeometry, beta, phi):
     """Front wheel centre minus middle wheel centre in the world plane, (dx, dz) in m.
 
     ``l_front * (cos a, sin a)`` with ``a = beta + phi + alpha0``; broadcasts over arrays.
     """
-    a = np.add(beta, phi) + geom.alpha0
-    return geom.l_front * np.cos(a), geom.l_front * np.sin(a)
+    if isinstance(beta, float) and isinstance(phi, float):
+        c, s = _trig(beta + phi + geom.alpha0)
+    else:
+        c, s = _trig(np.add(beta, phi) + geom.alpha0)
+    return geom.l_front * c, geom.l_front * s
 
 
 def back_relative(geom: RoverGeometry, beta, phi, theta, side: str | int):
@@ -50,13 +60,14 @@ def back_relative(geom: RoverGeometry, beta, phi, theta, side: str | int):
     s = side_sign(side)
     px, pz = geom.pivot
     mx0, mz0 = geom.middle[0] - px, geom.middle[1] - pz
-    c, si = np.cos(phi), np.sin(phi)
+    c, si = _trig(phi)
     mx = px + c * mx0 - si * mz0
     mz = pz + si * mx0 + c * mz0
     bx = geom.rear_pivot[0]
-    bz = geom.rear_pivot[1] + s * geom.back_dy * np.sin(theta) + geom.back_dz * np.cos(theta)
+    ct, st = _trig(theta)
+    bz = geom.rear_pivot[1] + s * geom.back_dy * st + geom.back_dz * ct
     ux, uz = bx - mx, bz - mz
-    cb, sb = np.cos(beta), np.sin(beta)
+    cb, sb = _trig(beta)
     return cb * ux - sb * uz, sb * ux + cb * uz
 
 

@@ -24,7 +24,7 @@ def gaussian_cells(sigma: float, dx: float) -> np.ndarray:
     variance equals ``sigma**2``: sampled pdf for sigma >= 0.7 dx (variance exact to
     ~1e-4), else the 3-tap kernel [a, 1-2a, a] with a = sigma^2 / (2 dx^2)."""
     if sigma >= 0.7 * dx:
-        m = int(math.ceil(4.0 * sigma / dx))
+        m = math.ceil(4.0 * sigma / dx)
         u = np.arange(-m, m + 1) * (dx / sigma)
         w = np.exp(-0.5 * u * u)
         return w / w.sum()
@@ -35,21 +35,27 @@ def gaussian_cells(sigma: float, dx: float) -> np.ndarray:
 def slip_cells(d: float, dx: float, edge: float) -> tuple[np.ndarray, int]:
     """Deviation kernel of the slip hypothesis: the wheel moved anywhere between 0 and
     ``d`` (deviation from ``d`` in [-d, 0]), a uniform with sigmoid edges of width
-    ``edge`` (pdf sig((v-lo)/edge) - sig((v-hi)/edge), eq 7). Sampled finely and deposited
-    linearly on the cells, which keeps its mass and mean exact. Returns (kernel, n0):
-    ``kernel[k]`` is the mass of a deviation of ``(n0 + k)*dx``."""
+    ``edge`` (pdf (sig((v-lo)/edge) - sig((v-hi)/edge)) / d, eq 7). Returns (kernel, n0):
+    ``kernel[k]`` is the mass of a deviation of ``(n0 + k)*dx``; the kernel sums to 1.
+
+    If the distribution is narrower than the cells (the usual case: d ~ 0.6 mm per update
+    on 2 mm cells) it is the 3-point kernel with its exact mean -d/2 and variance
+    d^2/12 + (pi*edge)^2/3; otherwise the exact cell masses (CDF differences).
+    """
+    mu = -0.5 * d
+    var = d * d / 12.0 + (math.pi * edge) ** 2 / 3.0
+    n = round(mu / dx)
+    u = mu / dx - n
+    s2 = var / (dx * dx)
+    if s2 + u * u <= 1.0:
+        a = 0.5 * (s2 + u * u)
+        return np.array([a - 0.5 * u, 1.0 - 2.0 * a, a + 0.5 * u]), n - 1
     lo, hi = min(-d, 0.0), max(-d, 0.0)
-    h = min(dx, edge, max(hi - lo, edge)) / 4.0
-    m = int(math.ceil((hi - lo + 12.0 * edge) / h))
-    v = lo - 6.0 * edge + h * np.arange(m + 1)
-    pdf = 1.0 / (1.0 + np.exp((lo - v) / edge)) - 1.0 / (1.0 + np.exp((hi - v) / edge))
-    f = v / dx
-    n = np.floor(f)
-    w_hi = f - n
-    n0 = int(n[0])
-    idx = (n - n0).astype(np.intp)
-    size = int(idx[-1]) + 2
-    k = np.bincount(idx, pdf * (1.0 - w_hi), size) + np.bincount(idx + 1, pdf * w_hi, size)
+    n0 = math.floor((lo - 8.0 * edge) / dx)
+    n1 = math.ceil((hi + 8.0 * edge) / dx)
+    ve = (np.arange(n0, n1 + 2) - 0.5) * dx
+    cdf = np.logaddexp(0.0, (ve - lo) / edge) - np.logaddexp(0.0, (ve - hi) / edge)
+    k = np.diff(cdf)
     return k / k.sum(), n0
 
 
@@ -69,6 +75,12 @@ def motion_kernel(
     if p_slip <= 0.0:
         return g, -mg
     s, ns = slip_cells(d, dx, edge)
+    if g.size == 3 and s.size == 3 and -2 <= ns <= 0:  # the usual case, in plain floats
+        k = [0.0] * 5
+        for j in range(3):
+            k[j + 1] += (1.0 - p_slip) * float(g[j])
+            k[j + ns + 2] += p_slip * float(s[j])
+        return np.array(k), -2
     n0 = min(-mg, ns)
     n1 = max(mg, ns + s.size - 1)
     k = np.zeros(n1 - n0 + 1)
@@ -103,6 +115,13 @@ def shift(belief: np.ndarray, cells: int) -> np.ndarray:
     return np.bincount(idx, belief, w)
 
 
+def _cell_gap(gap: np.ndarray) -> np.ndarray:
+    """Smallest |gap| within each cell from its values at the n+1 cell edges, assuming
+    the gap linear between edges (0 where it changes sign)."""
+    lo, hi = gap[:-1], gap[1:]
+    return np.where(lo * hi <= 0.0, 0.0, np.minimum(np.abs(lo), np.abs(hi)))
+
+
 def log_likelihood(
     x: np.ndarray,
     profile,
@@ -110,25 +129,37 @@ def log_likelihood(
     back: tuple[float, float] | None,
     sigma_front: float,
     sigma_back: float,
+    front_until: float = math.inf,
+    cell: float = 0.0,
 ) -> np.ndarray:
     """Log of eq 8 (up to a constant) for candidate middle wheel positions ``x``.
 
     The middle wheel is put on the profile, z = profile(x); ``front`` and ``back`` are the
     measured (dx, dz) offsets of the front and back wheel centres from it (from beta, phi,
     theta), or None to skip a term. Each term is a normal of the gap between the profile
-    at the predicted wheel x and the predicted wheel z. ``profile`` is a vectorized
-    callable; ahead of its known part it extrapolates linearly (see
-    :class:`smac.profile.TerrainProfile`), so the front term is never skipped for being
-    ahead.
+    at the predicted wheel x and the predicted wheel z; ``profile`` is a vectorized
+    callable. With ``cell > 0``, ``x`` are centres of cells of that width and each term
+    uses the smallest gap within the cell (gap evaluated at the cell edges, linear in
+    between): a sharp step in the profile, narrower than a cell, is not missed between
+    two samples. The front term is skipped (log term 0) for candidates whose front wheel
+    lands beyond ``front_until``: there the profile is unknown, or so fresh that it was
+    drawn from the current estimate itself, and scoring against it (even extrapolated)
+    would only confirm the estimate and, on a climb, ratchet it forward.
     """
-    zm = profile(x)
-    ll = np.zeros_like(zm)
-    if front is not None:
-        e = (profile(x + front[0]) - zm - front[1]) / sigma_front
-        ll -= 0.5 * e * e
-    if back is not None:
-        e = (profile(x + back[0]) - zm - back[1]) / sigma_back
-        ll -= 0.5 * e * e
+    x = np.asarray(x, dtype=float)
+    xe = np.append(x - 0.5 * cell, x[-1] + 0.5 * cell) if cell > 0.0 else x
+    terms = [(w, sig) for w, sig in ((front, sigma_front), (back, sigma_back)) if w is not None]
+    m = xe.size
+    z = profile(np.concatenate([xe] + [xe + w[0] for w, _ in terms]))
+    zm = z[:m]
+    ll = np.zeros(x.shape)
+    for j, (w, sig) in enumerate(terms, 1):
+        gap = z[j * m : (j + 1) * m] - zm - w[1]
+        e = (_cell_gap(gap) if cell > 0.0 else gap) / sig
+        if w is front:
+            ll -= np.where(x + 0.5 * cell + w[0] <= front_until, 0.5 * e * e, 0.0)
+        else:
+            ll -= 0.5 * e * e
     return ll
 
 
@@ -202,7 +233,7 @@ class GridBelief:
         centre = self.origin + 0.5 * (self.values.size - 1) * self.dx
         if abs(mean - centre) <= tolerance:
             return 0
-        cells = int(round((mean - centre) / self.dx))
+        cells = round((mean - centre) / self.dx)
         self.values = shift(self.values, cells)
         self.origin += cells * self.dx
         return cells

@@ -1,14 +1,19 @@
 """Terrain profile of one side: the wheel-centre path z(x) built from front wheel points.
 
-The x axis is cut into cells of width ``resolution`` centred on ``origin + i*resolution``.
-Each cell holds one vertex, the running average (centroid) of every point measured in it:
-consecutive front wheel points at 50 Hz and 0.03 m/s fall ~8 per 5 mm cell, so averaging
-filters sensor noise, and because the vertex keeps the measured x (not the cell centre) a
-straight slope is stored without discretisation error and a near-vertical rise keeps its
-x. Cells skipped by a jump of the front wheel are filled by linear interpolation and
-marked unmeasured (a later measurement replaces them). The initial flat cells are
-unmeasured too. Storage is a preallocated array that doubles when full, so the length of
-the track is unbounded and a query costs a binary search (O(log N)).
+Storage is a polyline of vertices about ``resolution`` apart *along the path* (not in x),
+so that the vertical segment of a sharp step stays vertical instead of being smeared
+over an x cell. A new point within ``resolution`` of the last vertex is averaged into it
+(running mean of x and z, x kept non-decreasing): consecutive front wheel points at
+50 Hz and 0.03 m/s fall ~8 per vertex, which filters noise; a farther point starts a
+new vertex. A jump of at least ``resolution`` between two consecutive points (the front
+wheel hitting a sharp step) also keeps the last point before it as a vertex, so the
+corner is not cut. A point more than half a resolution *behind* the last vertex (the estimate
+moved back) refines the height of the vertex nearest to it by a running mean
+(``measured`` counts the points per vertex; 0 = the flat start assumption, replaced by
+the first measurement). The initial flat part has one vertex per ``resolution`` in x.
+Vertices live in a preallocated array that doubles when full: the track length is
+unbounded and a query costs a binary search (O(log N)). :meth:`on_grid` resamples the
+profile on the regular x grid ``origin + i*resolution`` for logging.
 
 Query: linear interpolation between vertices, constant behind the first vertex (the flat
 start assumption), and ahead of the last vertex a linear extrapolation with the slope of
@@ -20,6 +25,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+try:  # the compiled kernel of np.interp, without its argument checks (hot path)
+    from numpy._core.multiarray import interp as _interp
+except ImportError:  # pragma: no cover
+    _interp = np.interp
 
 
 class TerrainProfile:
@@ -35,14 +45,14 @@ class TerrainProfile:
         max_extrap_slope: float = 2.0,
         capacity: int = 1024,
     ) -> None:
-        """Flat at ``z0`` from ``origin`` to ``x_end`` (m); cells of ``resolution`` m."""
+        """Flat at ``z0`` from ``origin`` to ``x_end`` (m); vertex spacing ``resolution`` m."""
         if not resolution > 0 or not x_end >= origin:
             raise ValueError("need resolution > 0 and x_end >= origin")
         self.origin = float(origin)
         self.resolution = float(resolution)
         self.extrap_base = float(extrap_base)
         self.max_extrap_slope = float(max_extrap_slope)
-        n = int(math.floor((x_end - origin) / resolution + 0.5)) + 1
+        n = math.floor((x_end - origin) / resolution + 0.5) + 1
         cap = max(capacity, 2 * n)
         self._x = np.full(cap, np.nan)
         self._z = np.full(cap, np.nan)
@@ -51,12 +61,13 @@ class TerrainProfile:
         self._z[:n] = z0
         self._n = n
         self._slope = 0.0
+        self._raw = (self._x[n - 1], z0)
         self.rejected = 0
 
     @property
-    def size(self) -> int:
-        """Number of cells in use (from the origin to the last known one)."""
-        return self._n
+    def grid_size(self) -> int:
+        """Number of regular grid cells from the origin to the last known vertex."""
+        return int((self.x_last - self.origin) / self.resolution + 1e-9) + 1
 
     @property
     def vertices(self) -> tuple[np.ndarray, np.ndarray]:
@@ -76,51 +87,62 @@ class TerrainProfile:
     def add(self, x: float, z: float) -> bool:
         """Add one measured wheel-centre point; returns False (and counts it in
         ``rejected``) if it is not finite or lies behind the origin."""
-        if not (math.isfinite(x) and math.isfinite(z)):
+        if not (math.isfinite(x) and math.isfinite(z)) or x < self.origin:
             self.rejected += 1
             return False
-        i = int(math.floor((x - self.origin) / self.resolution + 0.5))
-        if i < 0:
-            self.rejected += 1
-            return False
-        n = self._n
-        if i >= n:
-            self._reserve(i + 1)
-            if i > n:
-                xl, zl = self._x[n - 1], self._z[n - 1]
-                xs = self.origin + self.resolution * np.arange(n, i)
-                self._x[n:i] = xs
-                self._z[n:i] = zl + (z - zl) * (xs - xl) / (x - xl)
-                self._count[n:i] = 0
-            self._count[i] = 0
-            self._n = i + 1
-        c = self._count[i]
-        if c == 0:
-            self._x[i], self._z[i] = x, z
+        n, res = self._n, self.resolution
+        xl, zl = self._x[n - 1], self._z[n - 1]
+        if x < xl - 0.5 * res:
+            i = int(np.searchsorted(self._x[:n], x))
+            i = i - 1 if i > 0 and x - self._x[i - 1] < self._x[i] - x else i
+            c = self._count[i]
+            self._z[i] = z if c == 0 else self._z[i] + (z - self._z[i]) / (c + 1)
+            self._count[i] = c + 1
+        elif math.hypot(x - xl, z - zl) < res:
+            c = self._count[n - 1]
+            if c == 0:
+                self._x[n - 1], self._z[n - 1] = max(x, self._x[max(n - 2, 0)]), z
+            else:
+                self._x[n - 1] = max(xl + (x - xl) / (c + 1), self._x[n - 2])
+                self._z[n - 1] = zl + (z - zl) / (c + 1)
+            self._count[n - 1] = c + 1
         else:
-            self._x[i] += (x - self._x[i]) / (c + 1)
-            self._z[i] += (z - self._z[i]) / (c + 1)
-        self._count[i] = c + 1
-        if i >= self._n - 1 - int(self.extrap_base / self.resolution) - 1:
-            self._update_slope()
+            rx, rz = self._raw
+            if self._count[n - 1] > 1 and math.hypot(x - rx, z - rz) >= res:
+                self._append(rx, rz)
+            self._append(x, z)
+        self._raw = (x, z)
+        self._update_slope()
         return True
+
+    def _append(self, x: float, z: float) -> None:
+        n = self._n
+        self._reserve(n + 1)
+        self._x[n], self._z[n], self._count[n] = max(x, self._x[n - 1]), z, 1
+        self._n = n + 1
 
     def query(self, x):
         """Profile height at ``x`` (scalar or array), m."""
-        xs, zs = self._x[: self._n], self._z[: self._n]
+        n = self._n
+        xs, zs = self._x[:n], self._z[:n]
+        if isinstance(x, np.ndarray) and x.dtype == np.float64:
+            z = _interp(x, xs, zs)
+            if self._slope != 0.0:
+                z += self._slope * np.maximum(x - xs[-1], 0.0)
+            return z
         z = np.interp(x, xs, zs)
         return z + self._slope * np.maximum(np.subtract(x, xs[-1]), 0.0)
 
     def slope(self, x: float) -> float:
         """dz/dx at ``x`` by a central secant over one cell, extrapolation slope ahead."""
         h = 0.5 * self.resolution
-        za, zb = self.query(np.array([x - h, x + h]))
-        return float((zb - za) / (2.0 * h))
+        za, zb = self.query(np.array([x - h, x + h])).tolist()
+        return (zb - za) / (2.0 * h)
 
     def on_grid(self, n: int | None = None) -> np.ndarray:
-        """Heights at the first ``n`` cell centres (default: all in use), NaN beyond the
-        last known vertex."""
-        n = self._n if n is None else n
+        """Heights at the first ``n`` regular grid points ``origin + i*resolution``
+        (default: up to the last known vertex), NaN beyond the last known vertex."""
+        n = self.grid_size if n is None else n
         xg = self.origin + self.resolution * np.arange(n)
         xs, zs = self.vertices
         z = np.interp(xg, xs, zs)

@@ -1,0 +1,57 @@
+"""Time one SmacEstimator.update (both sides) at default settings, and against a belief
+grid covering a whole 10 m track at the same resolution (same code, wider window).
+
+Run: ``.venv/bin/python bench/bench_estimator.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+
+import numpy as np
+
+from smac.estimator import EstimatorParams, SmacEstimator
+from smac.geometry import RoverGeometry
+from smac.measurement import Measurement
+
+GEOM = RoverGeometry(0.065, (0.12, -0.03), (0.24, -0.05), (0.0, -0.05), (-0.24, 0.0), 0.18, -0.05)
+RATE = 50.0
+SPEED = 0.03
+
+
+def measurements(n: int) -> list[Measurement]:
+    """A rover rolling at SPEED over gentle bumps (angles from a smooth made-up signal)."""
+    out = []
+    for i in range(n):
+        t = i / RATE
+        a = 0.05 * np.sin(0.5 * t)
+        ang = np.full(6, SPEED * t / GEOM.wheel_radius)
+        out.append(Measurement(t, a, np.array([0.5 * a, 0.5 * a, 0.0]), ang, np.zeros(6)))
+    return out
+
+
+def median_update_us(params: EstimatorParams, n: int = 1500, warmup: int = 200) -> float:
+    est = SmacEstimator(GEOM, params)
+    times = []
+    for i, m in enumerate(measurements(n)):
+        t0 = time.perf_counter()
+        est.update(m)
+        if i >= warmup:
+            times.append(time.perf_counter() - t0)
+    return 1e6 * statistics.median(times)
+
+
+def main() -> None:
+    base = EstimatorParams()
+    full = dataclasses.replace(base, window_factor=10.0 / GEOM.length)
+    t_win = median_update_us(base)
+    t_full = median_update_us(full, n=600, warmup=50)
+    cells = round(base.window_factor * GEOM.length / base.resolution)
+    print(f"window {cells} cells: median update (both sides) {t_win:.1f} us")
+    print(f"full 10 m track grid: {t_full:.1f} us  -> window is {t_full / t_win:.1f}x faster")
+
+
+if __name__ == "__main__":
+    main()

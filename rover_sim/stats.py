@@ -1,0 +1,55 @@
+"""Means with Student-t 95 % confidence intervals, and paired differences.
+
+Seeds are paired across controllers (same sensor noise, same stones), so differences
+against the baseline are taken seed by seed: the paired interval is much tighter than
+the difference of two independent intervals, and honest about it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+LEVEL = 0.95
+
+
+@dataclass(frozen=True)
+class Estimate:
+    mean: float
+    lo: float  # NaN when there are fewer than two finite samples
+    hi: float
+    n: int
+
+    def format(self, fmt: str = "{:.3g}") -> str:
+        if not np.isfinite(self.mean):
+            return "–"
+        if not np.isfinite(self.lo):
+            return fmt.format(self.mean)
+        return f"{fmt.format(self.mean)} [{fmt.format(self.lo)}, {fmt.format(self.hi)}]"
+
+    @property
+    def significant(self) -> bool:
+        """True when the interval excludes zero."""
+        return bool(np.isfinite(self.lo) and (self.lo > 0 or self.hi < 0))
+
+
+def mean_ci(samples, level: float = LEVEL) -> Estimate:
+    """Mean and two-sided Student-t confidence interval of the finite samples."""
+    x = np.asarray(samples, dtype=float)
+    x = x[np.isfinite(x)]
+    n = len(x)
+    if n == 0:
+        return Estimate(np.nan, np.nan, np.nan, 0)
+    mean = float(x.mean())
+    if n < 2:
+        return Estimate(mean, np.nan, np.nan, n)
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1) * x.std(ddof=1) / np.sqrt(n))
+    return Estimate(mean, mean - half, mean + half, n)
+
+
+def paired_difference(a, b, level: float = LEVEL) -> Estimate:
+    """Mean of a - b over pairs where both are finite, with its confidence interval."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return mean_ci(a - b, level)

@@ -1,0 +1,182 @@
+"""Grid Markov localization: fast code against brute-force references, mass conservation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from smac.localization import (
+    GridBelief,
+    gaussian_cells,
+    likelihood,
+    log_likelihood,
+    motion_kernel,
+    predict,
+    shift,
+    slip_cells,
+    update,
+)
+from smac.profile import TerrainProfile
+
+
+def brute_predict(belief, kernel, n0):
+    w = belief.size
+    out = np.zeros(w)
+    for i in range(w):
+        for k in range(kernel.size):
+            out[min(max(i + n0 + k, 0), w - 1)] += belief[i] * kernel[k]
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_predict_matches_double_loop(seed):
+    rng = np.random.default_rng(seed)
+    w = int(rng.integers(5, 40))
+    b = rng.random(w)
+    b /= b.sum()
+    k = rng.random(int(rng.integers(1, 12)))
+    n0 = int(rng.integers(-15, 15))
+    out = predict(b, k, n0)
+    assert np.allclose(out, brute_predict(b, k, n0))
+    assert out.sum() == pytest.approx(b.sum() * k.sum())
+
+
+def test_predict_shifts_the_right_way():
+    b = np.zeros(11)
+    b[5] = 1.0
+    assert np.argmax(predict(b, np.array([1.0]), 3)) == 8
+
+
+@pytest.mark.parametrize("d", [0.0, 3e-4, 6e-4, 2e-3, 1e-2, -4e-3])
+@pytest.mark.parametrize("sigma", [5e-5, 3e-4, 2e-3, 7e-3])
+def test_motion_kernel_moments(d, sigma):
+    dx, edge, p = 2e-3, 5e-4, 0.1
+    k, n0 = motion_kernel(d, sigma, p, dx, edge)
+    v = (n0 + np.arange(k.size)) * dx
+    assert k.sum() == pytest.approx(1.0)
+    assert np.all(k >= 0)
+    assert k @ v == pytest.approx(p * (-d / 2), abs=1e-9)  # deviation mean, normal part 0
+    g = gaussian_cells(sigma, dx)
+    gv = (np.arange(g.size) - g.size // 2) * dx
+    assert g @ gv**2 == pytest.approx(sigma**2, rel=1e-3)
+    s, ns = slip_cells(d, dx, edge)
+    sv = (ns + np.arange(s.size)) * dx
+    assert s @ sv == pytest.approx(-d / 2, abs=1e-9)
+
+
+def test_shift_and_recenter_keep_mass():
+    rng = np.random.default_rng(1)
+    b = rng.random(30)
+    b /= b.sum()
+    for cells in (-40, -7, 0, 3, 29, 100):
+        out = shift(b, cells)
+        assert out.sum() == pytest.approx(1.0)
+        ref = np.zeros(30)
+        for i in range(30):
+            ref[min(max(i - cells, 0), 29)] += b[i]
+        assert np.allclose(out, ref)
+    g = GridBelief(0.0, 0.01, 51, 0.002)
+    mean0, _ = g.moments()
+    g.values = shift(g.values, 10)  # belief now sits off-centre
+    g.origin -= 10 * g.dx
+    mean1, _ = g.moments()
+    moved = g.recenter(mean1, 0.0)
+    assert moved != 0
+    assert g.values.sum() == pytest.approx(1.0)
+    assert g.moments()[0] == pytest.approx(mean1, abs=1e-3)
+    assert abs(g.moments()[0] - (g.origin + 25 * g.dx)) <= g.dx
+
+
+def test_grid_belief_predict_moves_by_d_without_diffusion():
+    g = GridBelief(0.0, 0.003, 201, 0.002)
+    _, s0 = g.moments()
+    for _ in range(1000):
+        g.predict(6e-4, 1e-5, 0.0, 5e-4)
+    mean, std = g.moments()
+    assert mean == pytest.approx(0.6, abs=1e-9)
+    assert std == pytest.approx(math.hypot(s0, math.sqrt(1000) * 1e-5), rel=1e-3)
+
+
+def brute_log_likelihood(x, prof, front, back, sf, sb, until, cell):
+    out = np.zeros(x.size)
+    for i, xi in enumerate(x):
+        total = 0.0
+        for w, sig, is_front in ((front, sf, True), (back, sb, False)):
+            if w is None:
+                continue
+            if is_front and xi + 0.5 * cell + w[0] > until:
+                continue
+
+            def gap(xc, w=w):
+                return (
+                    float(prof.query(np.array([xc + w[0]]))[0] - prof.query(np.array([xc]))[0])
+                    - w[1]
+                )
+
+            if cell > 0:
+                lo, hi = gap(xi - 0.5 * cell), gap(xi + 0.5 * cell)
+                e = 0.0 if lo * hi <= 0 else min(abs(lo), abs(hi))
+            else:
+                e = gap(xi)
+            total -= 0.5 * (e / sig) ** 2
+        out[i] = total
+    return out
+
+
+def random_profile(rng):
+    prof = TerrainProfile(-1.0, 5e-3, 0.065, 0.3)
+    x, z = 0.3, 0.065
+    for _ in range(300):
+        x += rng.uniform(0, 3e-3)
+        z += rng.normal(0, 2e-3) + (0.02 if rng.random() < 0.01 else 0.0)
+        prof.add(x, z)
+    return prof
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("cell", [0.0, 2e-3])
+def test_log_likelihood_matches_per_candidate_loop(seed, cell):
+    rng = np.random.default_rng(seed)
+    prof = random_profile(rng)
+    x = 0.1 + 2e-3 * np.arange(120)
+    front = (float(rng.uniform(0.2, 0.24)), float(rng.normal(0, 0.02)))
+    back = (float(rng.uniform(-0.26, -0.2)), float(rng.normal(0, 0.02)))
+    until = prof.x_last - 0.03
+    for f, b in ((front, back), (front, None), (None, back)):
+        fast = log_likelihood(x, prof.query, f, b, 4e-3, 5e-3, until, cell)
+        ref = brute_log_likelihood(x, prof, f, b, 4e-3, 5e-3, until, cell)
+        assert np.allclose(fast, ref)
+
+
+def test_update_normalizes_and_falls_back():
+    rng = np.random.default_rng(2)
+    b = rng.random(50)
+    b /= b.sum()
+    post, ok = update(b, likelihood(rng.normal(0, 50, 50)))
+    assert ok and post.sum() == pytest.approx(1.0) and np.all(np.isfinite(post))
+    # the likelihood's peak where the prior is zero: underflow, fall back to the prior
+    b2 = np.zeros(50)
+    b2[:5] = 0.2
+    lik = likelihood(np.r_[np.full(5, -1e6), np.zeros(45)])
+    post, ok = update(b2, lik)
+    assert not ok and post is b2
+    post, ok = update(b, likelihood(np.full(50, np.nan)))
+    assert not ok and np.allclose(post, b)
+
+
+def test_belief_stays_normalized_under_adversarial_inputs():
+    rng = np.random.default_rng(3)
+    prof = random_profile(rng)
+    g = GridBelief(0.2, 0.003, 181, 0.002)
+    for _ in range(300):
+        d = float(rng.choice([0.0, 6e-4, -0.02, 0.05, rng.normal(0, 0.01)]))
+        g.predict(d, float(rng.uniform(1e-5, 0.02)), float(rng.uniform(0, 1)), 5e-4)
+        f = (float(rng.uniform(-1, 1)), float(rng.normal(0, 10.0)))
+        b = None if rng.random() < 0.3 else (float(rng.uniform(-1, 1)), float(rng.normal(0, 1e3)))
+        ll = log_likelihood(g.grid, prof.query, f, b, 1e-5, 1e-5, prof.x_last, g.dx)
+        g.update(likelihood(ll))
+        mean, std = g.moments()
+        g.recenter(mean, 0.01)
+        assert np.all(np.isfinite(g.values)) and np.all(g.values >= 0)
+        assert g.values.sum() == pytest.approx(1.0)
+        assert math.isfinite(mean) and math.isfinite(std)
