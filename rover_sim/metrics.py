@@ -66,3 +66,39 @@ def summarize(log: dict, path: WheelCentrePath, span: tuple[float, float], dt: f
         "loc_rmse_m": None,
         "tracking_rmse_m": None,
     }
+
+
+def estimator_errors(log: dict, path: WheelCentrePath) -> dict:
+    """Profile and localization errors of the SMAC estimate against the true path.
+
+    profile_rmse_m: RMS of (profiled - true) wheel-centre height at the same x, over the
+    x range the front wheels actually profiled (from their start to their end), both
+    sides. Per wheel position, the same for the estimated wheel centres over time
+    (z_est(t) against the true height at x_est(t)). loc_rmse_m: RMS of the estimated
+    minus true middle wheel x over time, both sides (and per side).
+    """
+    true = log["wheel_center_true"]
+    px, pz = log["profile_x"], log["profile_z"]
+    x_lo, x_hi = true[0, [0, 3], 0], true[-1, [0, 3], 0]
+    err = []
+    for k in range(2):
+        inside = (px[k] >= x_lo[k]) & (px[k] <= x_hi[k]) & np.isfinite(pz[k])
+        err.append(pz[k][inside] - path.height(px[k][inside]))
+    err = np.concatenate(err)
+    est = log["wheel_center_est"]
+    wheel_err = est[..., 1] - path.height(est[..., 0].ravel()).reshape(est.shape[:-1])
+    loc = log["mw_x_est"] - true[:, [1, 4], 0]
+
+    def rms(a):
+        a = np.asarray(a)[np.isfinite(a)]
+        return float(np.sqrt(np.mean(a * a))) if a.size else None
+
+    return {
+        "profile_rmse_m": rms(err),
+        "profile_rmse_by_wheel_m": {
+            pos: rms(wheel_err[:, [i, i + 3]]) for i, pos in enumerate(("front", "middle", "back"))
+        },
+        "loc_rmse_m": rms(loc),
+        "loc_rmse_by_side_m": [rms(loc[:, 0]), rms(loc[:, 1])],
+        "loc_max_abs_m": float(np.nanmax(np.abs(loc))),
+    }

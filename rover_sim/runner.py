@@ -15,11 +15,12 @@ import numpy as np
 from tqdm import tqdm
 
 from rover_sim import arena, metrics
-from rover_sim.controllers import make_controller
+from rover_sim.controllers import make_controller, make_estimator
 from rover_sim.scenario import Scenario
 from rover_sim.sensors import SensorModel
 from rover_sim.simulation import Simulation, pitch_from_quat
 from rover_sim.terrain import WheelCentrePath
+from smac.estimator import Estimate, SmacEstimator
 from smac.measurement import Measurement
 
 
@@ -80,6 +81,49 @@ class Log:
         }
 
 
+class EstimateLog:
+    """The estimator's outputs per control step, and snapshots of its beliefs and profile
+    every ``snapshot_dt`` seconds (for the paper's figure 3)."""
+
+    def __init__(self, estimator: SmacEstimator, n: int, dt: float, snapshot_dt: float = 0.5):
+        self.estimator = estimator
+        self.mw_x = np.full((n, 2), np.nan)
+        self.mw_std = np.full((n, 2), np.nan)
+        self.centres = np.full((n, 6, 2), np.nan)
+        self.every = max(1, round(snapshot_dt / dt))
+        self.snapshots: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def record(self, k: int, est: Estimate) -> None:
+        self.mw_x[k] = est.mw_x
+        self.mw_std[k] = [s.x_std for s in est.sides]
+        self.centres[k] = est.wheel_centres
+        if k % self.every == 0:
+            beliefs = self.estimator.beliefs
+            _, profile_z = self.estimator.profile_arrays()
+            self.snapshots.append(
+                (est.t, np.array([b.grid for b in beliefs]), np.array([b.values for b in beliefs]),
+                 profile_z)
+            )
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        profile_x, profile_z = self.estimator.profile_arrays()
+        n_prof = profile_x.shape[1]
+        snap_z = np.full((len(self.snapshots), 2, n_prof), np.nan)
+        for i, (*_, z) in enumerate(self.snapshots):
+            snap_z[i, :, : z.shape[1]] = z[:, :n_prof]
+        return {
+            "mw_x_est": self.mw_x,
+            "mw_x_std": self.mw_std,
+            "wheel_center_est": self.centres,
+            "profile_x": profile_x,
+            "profile_z": profile_z,
+            "belief_t": np.array([s[0] for s in self.snapshots]),
+            "belief_x": np.array([s[1] for s in self.snapshots]),
+            "belief_p": np.array([s[2] for s in self.snapshots]),
+            "profile_snapshot_z": snap_z,
+        }
+
+
 def with_seed(scenario: Scenario, seed: int | None) -> Scenario:
     return scenario if seed is None else dataclasses.replace(scenario, seed=seed)
 
@@ -95,8 +139,15 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
     sim = Simulation(scenario)
     n = scenario.n_control_steps
     sensors = SensorModel(scenario.sensors, sim, n, rng)
-    controller = make_controller(scenario, sim)
+    ground = arena.ground_polyline(scenario)
+    path = WheelCentrePath(ground, sim.geometry.wheel_radius)
+    controller = make_controller(scenario, sim, path)
     substeps = scenario.substeps
+    # The SMAC controller runs its own estimator; other controllers get one as an
+    # observer if the scenario asks for it.
+    own = getattr(controller, "estimator", None)
+    observer = None if own or not scenario.controller.estimator else make_estimator(scenario, sim)
+    est_log = EstimateLog(own or observer, n, scenario.control_dt) if (own or observer) else None
 
     still = np.zeros(6)
     for _ in range(int(round(scenario.sim.settle_time / scenario.control_dt))):
@@ -114,12 +165,12 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
             meas = sensors.measure(k, sim.time, sensordata)
             cmd = controller.command(meas)
             log.record(k, sensordata, meas, cmd)
+            if est_log is not None:
+                est_log.record(k, observer.update(meas) if observer else controller.last_estimate)
             sim.act(cmd, substeps)
             bar.update()
 
     logs = log.arrays()
-    ground = arena.ground_polyline(scenario)
-    path = WheelCentrePath(ground, sim.geometry.wheel_radius)
     logs["slip_velocity"], logs["slip_ratio"] = metrics.slip(logs, path)
     logs["ground"] = ground
     logs["path_true"] = path.points
@@ -130,6 +181,10 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
         "sim_time_s": float(n * scenario.control_dt),
         **metrics.summarize(logs, path, scenario.terrain.span(scenario.seed), scenario.control_dt),
     }
+    if est_log is not None:
+        logs |= est_log.arrays()
+        summary |= metrics.estimator_errors(logs, path)
+        summary["estimator_counters"] = {k: list(v) for k, v in est_log.estimator.counters.items()}
     wall = time.perf_counter() - wall_start
     summary["wall_time_s"] = wall
     summary["real_time_factor"] = summary["sim_time_s"] / wall

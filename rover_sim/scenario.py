@@ -20,6 +20,7 @@ from typing import Any
 
 from rover_sim.materials import MATERIALS, Material
 from rover_sim.terrain import TERRAINS, Terrain
+from smac.estimator import EstimatorParams
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -75,8 +76,22 @@ class RoverConfig:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    type: str = field(default="fixed", metadata={"choices": ("fixed",)})
+    type: str = field(default="fixed", metadata={"choices": ("fixed", "smac", "oracle")})
     rate: float = field(default=50.0, metadata={"min": 1.0, "max": 1000.0, "doc": "Hz"})
+    estimator: bool = field(
+        default=True,
+        metadata={"doc": "run the SMAC estimator as an observer beside fixed and oracle"},
+    )
+    max_factor: float = field(
+        default=3.0,
+        metadata={"min": 1.0, "max": 100.0, "doc": "smac/oracle commands are clipped to "
+                  "[0, max_factor * speed / r]"},
+    )
+    face_angle: float = field(
+        default=1.0472,
+        metadata={"min": 0.0, "max": 1.5708, "doc": "oracle: on a face steeper than this "
+                  "(rad) the front wheel is pushed, the middle wheel sets the speed"},
+    )
 
 
 @dataclass(frozen=True)
@@ -129,6 +144,7 @@ class Scenario:
     controller: ControllerConfig
     sim: SimConfig
     sensors: SensorConfig
+    estimator: EstimatorParams
     camera: CameraConfig
     description: str = ""
 
@@ -158,6 +174,7 @@ _SECTIONS: dict[str, type] = {
     "controller": ControllerConfig,
     "sim": SimConfig,
     "sensors": SensorConfig,
+    "estimator": EstimatorParams,
     "camera": CameraConfig,
 }
 

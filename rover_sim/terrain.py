@@ -279,6 +279,14 @@ class WheelCentrePath:
         return best_d.reshape(shape), best_t.reshape(shape + (2,)), best_s.reshape(shape)
 
 
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """The points of the path nearest to ``points`` (..., 2)."""
+        _, _, s = self.nearest(points)
+        return np.stack(
+            [np.interp(s, self.arclength, self.points[:, 0]),
+             np.interp(s, self.arclength, self.points[:, 1])], axis=-1)
+
+
 def _densify(pts: np.ndarray, spacing: float) -> np.ndarray:
     """Insert points so that no segment is longer than ``spacing``; drop duplicates."""
     pts = pts[np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-12])]

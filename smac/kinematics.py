@@ -85,30 +85,38 @@ def point_at_distance(path: Path, x0: float, z0: float, dist: float, direction: 
     short. The point (x0, z0) need not lie on the path (e.g. an extrapolated front wheel).
     """
     px, pz = np.asarray(path[0], float), np.asarray(path[1], float)
-    if direction < 0:
-        x, z = point_at_distance((-px[::-1], pz[::-1]), -x0, z0, dist, 1)
-        return -x, z
     n = px.size
     if n < 2:
         raise ValueError("a path needs at least two points")
-    i0 = min(max(int(np.searchsorted(px, x0, "right")) - 1, 0), n - 2)
-    i1 = min(max(int(np.searchsorted(px, x0 + dist, "right")), i0 + 1), n - 1)
-    ax, az = px[i0:i1], pz[i0:i1]
-    dxs, dzs = px[i0 + 1 : i1 + 1] - ax, pz[i0 + 1 : i1 + 1] - az
-    fx, fz = ax - x0, az - z0
-    a = dxs * dxs + dzs * dzs
-    b = 2.0 * (fx * dxs + fz * dzs)
-    c = fx * fx + fz * fz - dist * dist
-    disc = b * b - 4.0 * a * c
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t2 = (-b + np.sqrt(disc)) / (2.0 * a)
-    upper = np.where(np.arange(i0, i1) == n - 2, np.inf, 1.0)
-    ok = (a > 0) & (disc >= 0) & (t2 >= 0) & (t2 <= upper)
-    hits = np.flatnonzero(ok)
-    if hits.size == 0:
-        raise ValueError("no point of the path at that distance")
-    k = hits[0]
-    return float(ax[k] + t2[k] * dxs[k]), float(az[k] + t2[k] * dzs[k])
+    # Only vertices with |x - x0| <= dist (plus one on each side) can hold the answer.
+    # "left": a vertical segment at x0 (the wheel on a step face) is searched too.
+    if direction > 0:
+        lo = min(max(int(np.searchsorted(px, x0, "left")) - 1, 0), n - 2)
+        hi = max(int(np.searchsorted(px, x0 + dist, "right")) + 1, lo + 2)
+        sx, sz, sign, at_end = px[lo:hi], pz[lo:hi], 1.0, hi >= n
+    else:
+        lo = max(int(np.searchsorted(px, x0 - dist, "left")) - 1, 0)
+        hi = max(int(np.searchsorted(px, x0, "right")) + 1, lo + 2)
+        sx, sz, sign, at_end = -px[lo:hi][::-1], pz[lo:hi][::-1], -1.0, lo == 0
+        x0 = -x0
+    # The answer lies on the first segment whose far vertex is at least dist away
+    # (the last one, extended, if none is); check it, scan all as the fallback.
+    far = np.flatnonzero(np.hypot(sx[1:] - x0, sz[1:] - z0) >= dist)
+    order = ([int(far[0])] if far.size else []) + list(range(sx.size - 1))
+    last = sx.size - 2
+    for k in order:
+        ax, az = float(sx[k]), float(sz[k])
+        dx, dz = float(sx[k + 1]) - ax, float(sz[k + 1]) - az
+        fx, fz = ax - x0, az - z0
+        a = dx * dx + dz * dz
+        b = 2.0 * (fx * dx + fz * dz)
+        disc = b * b - 4.0 * a * (fx * fx + fz * fz - dist * dist)
+        if a <= 0.0 or disc < 0.0:
+            continue
+        t = (-b + math.sqrt(disc)) / (2.0 * a)
+        if t >= 0.0 and (t <= 1.0 or (k == last and at_end)):
+            return sign * (ax + t * dx), az + t * dz
+    raise ValueError("no point of the path at that distance")
 
 
 def solve_back(
@@ -132,6 +140,18 @@ def solve_back(
         dx, dz = back_relative(geom, beta, alpha - geom.alpha0 - beta, theta, side)
         return mz + dz - path_z(path, mx + dx)
 
+    # Warm start: in closed loop the hint is the previous pitch and a few secant steps
+    # from it converge; the coarse scan below is the fallback.
+    b0, b1 = beta_hint, beta_hint + 1e-4
+    g0, g1 = float(gap(b0)), float(gap(b1))
+    for _ in range(8):
+        if g1 == g0:
+            break
+        b0, b1, g0 = b1, b1 - g1 * (b1 - b0) / (g1 - g0), g1
+        g1 = float(gap(b1))
+        if abs(b1 - b0) < 1e-11 and abs(b1 - beta_hint) < 0.05:
+            dx, dz = back_relative(geom, b1, alpha - geom.alpha0 - b1, theta, side)
+            return b1, (float(mx + dx), float(mz + dz))
     grid = np.linspace(-1.2, 1.2, 121)
     g = gap(grid)
     changes = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
