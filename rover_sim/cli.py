@@ -11,6 +11,8 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 # Off-screen rendering on the CPU unless the user chose a backend.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -48,6 +50,62 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_dir(path: str) -> Path:
+    run = Path(path)
+    for name in ("log.npz", "scenario.toml"):
+        if not (run / name).is_file():
+            raise UsageError(f"{run}: not a run directory (no {name}); make one with rover-sim run")
+    return run
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from rover_sim import outputs, plots, scenario
+
+    run = _run_dir(args.run_dir)
+    log = outputs.read_log(run)
+    scn = scenario.load(run / "scenario.toml")
+    out = Path(args.out or run)
+    if args.figure == "belief":
+        if "belief_t" not in log:
+            raise UsageError(f"{run}: the run has no estimator output (controller.estimator=false)")
+        times = args.times or list(np.linspace(log["t"][0], log["t"][-1], 5)[1:-1].round(1))
+        paths = [plots.belief_sequence(log, scn, times, out / "fig3_beliefs.png")]
+    else:
+        paths = plots.comparison_figures({scn.controller.type: log}, scn.name, out)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from rover_sim import compare, outputs, plots, scenario
+    from rover_sim.controllers import CONTROLLERS
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown or not controllers:
+        raise UsageError(f"--controllers: unknown {unknown}; allowed: {', '.join(CONTROLLERS)}")
+    if args.seeds < 1 or args.jobs < 1:
+        raise UsageError("--seeds and --jobs must be at least 1")
+    out = Path(args.out)
+    jobs = compare.plan(args.scenarios, controllers, args.seeds, out, args.set)
+    summaries = compare.execute(jobs, args.jobs)
+    paths = compare.write_tables(summaries, out, baseline=controllers[0])
+    for name in args.scenarios:
+        scn = scenario.load(name, args.set)
+        logs = {c: outputs.read_log(compare.run_dir(out, scn.name, c, scn.seed))
+                for c in controllers
+                if (compare.run_dir(out, scn.name, c, scn.seed) / "log.npz").is_file()}
+        if logs:
+            plots.comparison_figures(logs, scn.name, out / "figures" / scn.name)
+    failed = [s for s in summaries if "error" in s]
+    for s in failed:
+        print(f"run failed: {s['scenario']} [{s['controller']}, seed {s['seed']}]: {s['error']}")
+    print(Path(paths["markdown"]).read_text())
+    print(f"wrote {paths['markdown']}, {paths['csv']} and figures under {out / 'figures'}")
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rover-sim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -60,7 +118,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value, e.g. terrain.height=0.1 (repeatable)")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("compare", help="run scenarios x controllers x seeds and tabulate")
+    p.add_argument("scenarios", nargs="+", help="scenario files or shipped names")
+    p.add_argument("--controllers", default="fixed,smac,oracle",
+                   help="comma-separated; the first is the baseline (default fixed,smac,oracle)")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per scenario (default 3)")
+    p.add_argument("--jobs", type=int, default=_cores(), help="worker processes (default: all cores)")
+    p.add_argument("--out", default="runs/compare", help="output directory")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a value in every scenario (repeatable)")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("plot", help="draw the paper's figures from a run directory")
+    p.add_argument("figure", choices=("belief", "run"),
+                   help="belief: figure 3; run: figures 5, 6, 7 and slip velocity")
+    p.add_argument("run_dir")
+    p.add_argument("--times", type=float, nargs="+", help="belief: times to show (s)")
+    p.add_argument("--out", help="directory for the PNG files (default: the run directory)")
+    p.set_defaults(func=cmd_plot)
     return parser
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def main(argv: list[str] | None = None) -> int:

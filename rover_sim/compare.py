@@ -12,7 +12,6 @@ import csv
 import io
 import json
 import multiprocessing
-import os
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -123,10 +122,6 @@ def execute(jobs: Sequence[Job], workers: int, progress: bool = True) -> list[di
                     results[futures[future]] = future.result()
                     bar.update()
     return results  # type: ignore[return-value]
-
-
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def _value(summary: dict, metric: Metric) -> float:

@@ -174,6 +174,7 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
     logs["slip_velocity"], logs["slip_ratio"] = metrics.slip(logs, path)
     logs["ground"] = ground
     logs["path_true"] = path.points
+    logs["wheel_radius"] = np.array(sim.geometry.wheel_radius)
     summary = {
         "scenario": scenario.name,
         "controller": scenario.controller.type,
