@@ -96,7 +96,7 @@ class Renderer:
         self.model = model
         self.width = int(model.vis.global_.offwidth)
         self.height = int(model.vis.global_.offheight)
-        self._data = mujoco.MjData(model)
+        self.data = mujoco.MjData(model)
         self._renderer = mujoco.Renderer(model, self.height, self.width)
         self.camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, names.SIDE_CAMERA)
         if self.camera < 0:
@@ -106,7 +106,7 @@ class Renderer:
             flags[getattr(mujoco.mjtRndFlag, flag)] = False
 
     def render(self, qpos: np.ndarray) -> np.ndarray:
-        d = self._data
+        d = self.data
         d.qpos[:] = qpos
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_camlight(self.model, d)

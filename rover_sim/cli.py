@@ -39,6 +39,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     scn = _load(args)
     out = Path(args.out or Path("runs") / f"{scn.name}_{scn.controller.type}_seed{scn.seed}")
     result = run(scn, progress=True)
+    if args.video or args.track:
+        from rover_sim import metrics, video
+
+        optical = video.render_and_track(scn, result.log, out, video=args.video, progress=True)
+        result.log |= optical["log"]
+        result.summary |= optical["summary"]
+        if "profile_z" in result.log:
+            result.summary["profile_rmse_tracked_m"] = metrics.tracked_profile_rmse(result.log)
     outputs.write_run(result, out)
     s = result.summary
     print(
@@ -46,7 +54,29 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"slip_distance={s['slip_distance_m']:.3f} m energy={s['energy_J']:.2f} J "
         f"({s['real_time_factor']:.0f}x real time)"
     )
-    print(f"wrote {out}/summary.json, log.npz, scenario.toml")
+    if s.get("tracking_rmse_m") is not None:
+        print(f"tracking error against the simulator: RMS {1000 * s['tracking_rmse_m']:.2f} mm, "
+              f"max {1000 * s['tracking_max_m']:.2f} mm, {s['tracking_missing']} wheel-frames missing")
+    extra = ", video.mp4" if args.video else ""
+    print(f"wrote {out}/summary.json, log.npz, scenario.toml{extra}")
+    return 0
+
+
+def cmd_track(args: argparse.Namespace) -> int:
+    from rover_sim import video
+    from rover_sim.calibration import Calibration
+
+    for path in (args.video, args.calibration):
+        if not Path(path).is_file():
+            raise UsageError(f"{path}: no such file")
+    try:
+        calibration = Calibration.load(args.calibration)
+    except (ValueError, KeyError) as err:
+        raise UsageError(f"{args.calibration}: not a calibration file ({err})") from None
+    times, paths, missing = video.track_video(args.video, calibration)
+    out = Path(args.out or Path(args.video).with_suffix(".tracked.csv"))
+    video.write_tracked_csv(out, times, paths)
+    print(f"tracked {len(times)} frames, {missing} wheel-frames missing; wrote {out}")
     return 0
 
 
@@ -117,7 +147,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output directory (default runs/<name>_<controller>_seed<seed>)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value, e.g. terrain.height=0.1 (repeatable)")
+    p.add_argument("--video", action="store_true",
+                   help="render the side camera to video.mp4 and track the wheel markers")
+    p.add_argument("--track", action="store_true",
+                   help="render and track the wheel markers without writing a video")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("track", help="track the wheel markers in a video file")
+    p.add_argument("video", help="an MP4 (or any video PyAV reads)")
+    p.add_argument("--calibration", required=True,
+                   help="calibration.json (written beside a run's video)")
+    p.add_argument("--out", help="CSV of tracked wheel centres (default VIDEO.tracked.csv)")
+    p.set_defaults(func=cmd_track)
 
     p = sub.add_parser("compare", help="run scenarios x controllers x seeds and tabulate")
     p.add_argument("scenarios", nargs="+", help="scenario files or shipped names")

@@ -17,14 +17,15 @@ from smac.estimator import SmacEstimator
 
 
 def start_height(scenario: Scenario, sim: Simulation) -> float:
-    """Wheel-centre height at the start: the frame in which the estimator begins (flat
-    ground under the rover at a known height, SPEC section 4 step 1)."""
+    """Wheel-centre height at the start. With the start x (where the rover was put down)
+    it is the frame in which the estimator begins (flat ground under the rover at a known
+    height, SPEC section 4 step 1)."""
     ground = arena.ground_polyline(scenario)
-    return float(WheelCentrePath(ground, sim.geometry.wheel_radius).height(scenario.rover.start_x)[0])
+    return float(WheelCentrePath(ground, sim.geometry.wheel_radius).height(sim.start_x)[0])
 
 
 def make_estimator(scenario: Scenario, sim: Simulation) -> SmacEstimator:
-    return SmacEstimator(sim.geometry, scenario.estimator, scenario.rover.start_x,
+    return SmacEstimator(sim.geometry, scenario.estimator, sim.start_x,
                          start_height(scenario, sim))
 
 
@@ -34,7 +35,7 @@ def _fixed(scenario: Scenario, sim: Simulation, path: WheelCentrePath) -> Contro
 
 def _smac(scenario: Scenario, sim: Simulation, path: WheelCentrePath) -> Controller:
     return SmacController(sim.geometry, scenario.rover.speed, scenario.control_dt,
-                          scenario.estimator, scenario.rover.start_x,
+                          scenario.estimator, sim.start_x,
                           start_height(scenario, sim), scenario.controller.max_factor)
 
 

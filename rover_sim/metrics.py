@@ -68,6 +68,34 @@ def summarize(log: dict, path: WheelCentrePath, span: tuple[float, float], dt: f
     }
 
 
+def rms(a) -> float | None:
+    """Root mean square of the finite values; None if there are none."""
+    a = np.asarray(a)[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a * a))) if a.size else None
+
+
+def profile_errors(log: dict, side: int, front: np.ndarray, height) -> np.ndarray:
+    """Profiled minus reference wheel-centre height at the profile's x, over the x range
+    the front wheel covered (``front``: its (T, 2) reference track); ``height(x)`` is the
+    reference path."""
+    px, pz = log["profile_x"][side], log["profile_z"][side]
+    finite = np.isfinite(front[:, 0])
+    inside = (px >= front[finite, 0].min()) & (px <= front[finite, 0].max()) & np.isfinite(pz)
+    return pz[inside] - height(px[inside])
+
+
+def tracked_profile_rmse(log: dict) -> float | None:
+    """The paper's profile error: against the camera-tracked front wheel path (left side)
+    instead of the simulator's exact one."""
+    tracked = log["wheel_center_tracked"][:, 0]
+    tracked = tracked[np.isfinite(tracked).all(axis=1)]
+    if len(tracked) < 2:
+        return None
+    order = np.argsort(tracked[:, 0], kind="stable")
+    xs, zs = tracked[order, 0], tracked[order, 1]
+    return rms(profile_errors(log, 0, tracked, lambda x: np.interp(x, xs, zs)))
+
+
 def estimator_errors(log: dict, path: WheelCentrePath) -> dict:
     """Profile and localization errors of the SMAC estimate against the true path.
 
@@ -78,20 +106,10 @@ def estimator_errors(log: dict, path: WheelCentrePath) -> dict:
     minus true middle wheel x over time, both sides (and per side).
     """
     true = log["wheel_center_true"]
-    px, pz = log["profile_x"], log["profile_z"]
-    x_lo, x_hi = true[0, [0, 3], 0], true[-1, [0, 3], 0]
-    err = []
-    for k in range(2):
-        inside = (px[k] >= x_lo[k]) & (px[k] <= x_hi[k]) & np.isfinite(pz[k])
-        err.append(pz[k][inside] - path.height(px[k][inside]))
-    err = np.concatenate(err)
+    err = np.concatenate([profile_errors(log, k, true[:, 3 * k], path.height) for k in range(2)])
     est = log["wheel_center_est"]
     wheel_err = est[..., 1] - path.height(est[..., 0].ravel()).reshape(est.shape[:-1])
     loc = log["mw_x_est"] - true[:, [1, 4], 0]
-
-    def rms(a):
-        a = np.asarray(a)[np.isfinite(a)]
-        return float(np.sqrt(np.mean(a * a))) if a.size else None
 
     return {
         "profile_rmse_m": rms(err),

@@ -136,7 +136,8 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
     scenario = with_seed(scenario, seed)
     wall_start = time.perf_counter()
     rng = np.random.default_rng(scenario.seed)
-    sim = Simulation(scenario)
+    jitter = scenario.rover.start_jitter
+    sim = Simulation(scenario, scenario.rover.start_x + rng.uniform(-jitter, jitter))
     n = scenario.n_control_steps
     sensors = SensorModel(scenario.sensors, sim, n, rng)
     ground = arena.ground_polyline(scenario)
@@ -180,6 +181,7 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
         "controller": scenario.controller.type,
         "seed": scenario.seed,
         "sim_time_s": float(n * scenario.control_dt),
+        "start_x_m": sim.start_x,
         **metrics.summarize(logs, path, scenario.terrain.span(scenario.seed), scenario.control_dt),
     }
     if est_log is not None:

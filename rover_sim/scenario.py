@@ -72,6 +72,11 @@ class GroundConfig:
 class RoverConfig:
     speed: float = field(default=0.03, metadata={"min": 0.001, "max": 0.5, "doc": "m/s"})
     start_x: float = field(default=0.0, metadata={"min": -0.5, "max": 50.0, "doc": "middle wheel x, m"})
+    start_jitter: float = field(
+        default=0.01,
+        metadata={"min": 0.0, "max": 0.1, "doc": "the start x is drawn uniformly within "
+                  "+-start_jitter from the run seed (a rover placed by hand), m"},
+    )
 
 
 @dataclass(frozen=True)

@@ -36,8 +36,10 @@ def pitch_from_quat(quat: np.ndarray) -> np.ndarray:
 class Simulation:
     """One scene: the rover on the scenario's terrain."""
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, start_x: float | None = None):
+        """``start_x``: the middle wheel x at the start (default: the scenario's)."""
         self.scenario = scenario
+        self.start_x = scenario.rover.start_x if start_x is None else float(start_x)
         scene = arena.build(scenario)
         self.model = mujoco.MjModel.from_xml_string(scene.to_xml_string(), scene.get_assets())
         self.data = mujoco.MjData(self.model)
@@ -99,7 +101,7 @@ class Simulation:
     def reset(self) -> None:
         """Put the rover at its start on the ground, wheels just touching."""
         mujoco.mj_resetData(self.model, self.data)
-        x0 = self.scenario.rover.start_x
+        x0 = self.start_x
         ground_z = float(np.interp(x0, *arena.ground_polyline(self.scenario).T))
         q = self.data.qpos
         q[self.root_qpos : self.root_qpos + 3] = [x0, 0.0, ground_z + 1e-3]

@@ -53,10 +53,12 @@ def test_same_scenario_and_seed_give_identical_summary(result):
     np.testing.assert_array_equal(result.log["meas_bogie"], again.log["meas_bogie"])
 
 
-def test_seed_changes_sensor_noise_only(result):
+def test_seed_changes_sensor_noise_and_start(result):
     other = run(scenario.load("step_carpet", SHORT), seed=5)
     assert other.summary["seed"] == 5
     assert not np.array_equal(other.log["meas_pitch"], result.log["meas_pitch"])
+    assert other.summary["start_x_m"] != result.summary["start_x_m"]
+    assert abs(other.summary["start_x_m"]) <= 0.01
 
 
 def test_energy_is_positive_motor_work(result):

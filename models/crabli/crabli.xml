@@ -9,6 +9,11 @@
 
   <option timestep="0.002" integrator="implicitfast"/>
 
+  <asset>
+    <!-- Matte (specular 0) so that lighting never desaturates the tracking markers. -->
+    <material name="marker" specular="0"/>
+  </asset>
+
   <default>
     <default class="crabli">
       <geom contype="0" conaffinity="0"/>
@@ -20,6 +25,10 @@
         <default class="marker">
           <!-- Tracking marker on the outer wheel face (camera ground truth, issue 5). -->
           <site type="sphere" size="0.006" group="4" rgba="1 0 1 1"/>
+          <!-- A flat disc facing +y, centred on the axle: visual only (class visual). One
+               saturated hue per left wheel on a black ring; rover_sim.tracking knows these
+               colours as a real tracker would. -->
+          <geom type="cylinder" zaxis="0 1 0" material="marker"/>
         </default>
       </default>
       <default class="structure">
@@ -69,12 +78,16 @@
           <geom name="wheel_front_left" class="wheel"/>
           <geom class="tire"/>
           <site name="marker_front_left" class="marker" pos="0 0.026 0"/>
+          <geom class="marker" size="0.05 0.00025" pos="0 0.02525 0" rgba="0.02 0.02 0.02 1"/>
+          <geom class="marker" size="0.03 0.00025" pos="0 0.02575 0" rgba="1 0 1 1"/>
         </body>
         <body name="wheel_middle_left" pos="-0.12 0 -0.02">
           <joint name="wheel_middle_left" class="wheel_hinge"/>
           <geom name="wheel_middle_left" class="wheel"/>
           <geom class="tire"/>
           <site name="marker_middle_left" class="marker" pos="0 0.026 0"/>
+          <geom class="marker" size="0.05 0.00025" pos="0 0.02525 0" rgba="0.02 0.02 0.02 1"/>
+          <geom class="marker" size="0.03 0.00025" pos="0 0.02575 0" rgba="0 1 0 1"/>
         </body>
       </body>
 
@@ -105,6 +118,8 @@
           <geom name="wheel_back_left" class="wheel"/>
           <geom class="tire"/>
           <site name="marker_back_left" class="marker" pos="0 0.026 0"/>
+          <geom class="marker" size="0.05 0.00025" pos="0 0.02525 0" rgba="0.02 0.02 0.02 1"/>
+          <geom class="marker" size="0.03 0.00025" pos="0 0.02575 0" rgba="0 1 1 1"/>
         </body>
         <body name="wheel_back_right" pos="0 -0.18 -0.05">
           <joint name="wheel_back_right" class="wheel_hinge"/>

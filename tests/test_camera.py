@@ -1,0 +1,88 @@
+"""The side camera and its calibration, checked against MuJoCo's own camera."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from rover_sim import camera, names, scenario
+from rover_sim.calibration import Calibration, calibrate
+from rover_sim.tracking import MARKER_RGB
+from rover_sim.video import scene_model
+from smac.measurement import WHEELS
+
+STEP = {"terrain": {"type": "step", "x": 0.5, "height": 0.08}, "duration": 35.0}
+
+
+@pytest.fixture(scope="module")
+def step():
+    return scenario.from_dict(STEP)
+
+
+@pytest.fixture(scope="module")
+def model(step):
+    return scene_model(step)
+
+
+def test_camera_placement(step, model):
+    cam = model.camera(names.SIDE_CAMERA)
+    wheel = model.body(names.scoped("wheel_middle_left")).id
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    assert cam.pos[1] == pytest.approx(data.xpos[wheel][1] + step.camera.distance)
+    # Optical axis (camera -z) along world -y, image up along world z.
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, cam.quat)
+    np.testing.assert_allclose(rot.reshape(3, 3) @ [0, 0, -1], [0, -1, 0], atol=1e-9)
+    np.testing.assert_allclose(rot.reshape(3, 3) @ [0, 1, 0], [0, 0, 1], atol=1e-9)
+    focal = 360 / math.tan(math.radians(cam.fovy[0]) / 2)
+    assert focal / step.camera.distance / 100 == pytest.approx(5.75)
+    lo, hi = camera.framed_region(step)
+    assert cam.pos[0] == pytest.approx((lo + hi) / 2)
+    assert (model.vis.global_.offwidth, model.vis.global_.offheight) == (1280, 720)
+    assert model.vis.quality.shadowsize == 0 and model.vis.quality.offsamples == 0
+
+
+def test_markers_visual_only_and_known_to_tracker(model):
+    for wheel, rgb in zip(WHEELS[:3], MARKER_RGB, strict=True):
+        body = model.body(names.scoped(f"wheel_{wheel}")).id
+        discs = [
+            g
+            for g in range(model.ngeom)
+            if model.geom_bodyid[g] == body and model.geom_matid[g] >= 0
+        ]
+        assert len(discs) == 2  # ring and coloured disc
+        for g in discs:
+            assert model.geom_contype[g] == model.geom_conaffinity[g] == 0
+        colours = {tuple(np.round(model.geom_rgba[g][:3] * 255).astype(int)) for g in discs}
+        assert tuple(rgb) in colours
+
+
+@pytest.fixture(scope="module")
+def calibration(step):
+    return calibrate(step)
+
+
+def test_calibration_matches_mujoco_camera(model, calibration):
+    cam = model.camera(names.SIDE_CAMERA)
+    f_true = (720 / 2) / math.tan(math.radians(cam.fovy[0]) / 2)
+    assert calibration.focal_px == pytest.approx(f_true, rel=0.01)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    assert np.linalg.norm(calibration.camera_position() - data.cam_xpos[cam.id]) < 0.005
+    assert calibration.plane_y == pytest.approx(0.206, abs=1e-6)
+
+
+def test_calibration_maps_plane_and_round_trips(calibration, tmp_path):
+    xz = np.array([[0.2, 0.065], [1.0, 0.2], [-0.3, 0.1]])
+    np.testing.assert_allclose(calibration.to_plane(calibration.to_image(xz)), xz, atol=1e-6)
+    assert np.isnan(calibration.to_plane(np.array([[np.nan, np.nan]]))).all()
+    path = tmp_path / "calibration.json"
+    calibration.save(path)
+    loaded = Calibration.load(path)
+    np.testing.assert_allclose(loaded.K, calibration.K)
+    np.testing.assert_allclose(
+        loaded.to_plane([[640.0, 400.0]]), calibration.to_plane([[640.0, 400.0]])
+    )
+    assert loaded.image_size == (1280, 720) and loaded.setup == calibration.setup
