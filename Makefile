@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/rover-sim run step_carpet --out out/demo
+	$(BIN)/rover-sim compare step_carpet --controllers fixed,smac,oracle --seeds 5 --video --out out/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

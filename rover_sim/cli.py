@@ -118,7 +118,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.jobs < 1:
         raise UsageError("--seeds and --jobs must be at least 1")
     out = Path(args.out)
-    jobs = compare.plan(args.scenarios, controllers, args.seeds, out, args.set)
+    jobs = compare.plan(args.scenarios, controllers, args.seeds, out, args.set, args.video)
     summaries = compare.execute(jobs, args.jobs)
     paths = compare.write_tables(summaries, out, baseline=controllers[0])
     for name in args.scenarios:
@@ -132,7 +132,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     for s in failed:
         print(f"run failed: {s['scenario']} [{s['controller']}, seed {s['seed']}]: {s['error']}")
     print(Path(paths["markdown"]).read_text())
-    print(f"wrote {paths['markdown']}, {paths['csv']} and figures under {out / 'figures'}")
+    print(f"table: {paths['markdown']} and {paths['csv']}")
+    print(f"figures: {out / 'figures'}/<scenario>/*.png")
+    print(f"runs: {out / 'runs'}/<scenario>/<controller>_seed<N>/"
+          + (" (first seeds with video.mp4)" if args.video else ""))
     return 1 if failed else 0
 
 
@@ -169,6 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/compare", help="output directory")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a value in every scenario (repeatable)")
+    p.add_argument("--video", action="store_true",
+                   help="render and track the first seed of every scenario and controller")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("plot", help="draw the paper's figures from a run directory")

@@ -59,6 +59,7 @@ class Job:
     seed: int
     out_dir: str
     keep_log: bool
+    video: bool = False
 
 
 def run_dir(out: Path, scenario_name: str, controller: str, seed: int) -> Path:
@@ -79,6 +80,12 @@ def _run_job(job: Job) -> dict:
                    "error": str(err)}
         outputs.write_json(out / "summary.json", summary)
         return summary
+    if job.video:
+        from rover_sim import video
+
+        optical = video.render_and_track(scn, result.log, out, video=True)
+        result.log |= optical["log"]
+        result.summary |= optical["summary"]
     if job.keep_log:
         outputs.write_run(result, out)
     else:
@@ -88,9 +95,11 @@ def _run_job(job: Job) -> dict:
 
 def plan(
     scenarios: Sequence[str], controllers: Sequence[str], seeds: int, out: Path,
-    overrides: Sequence[str] = (),
+    overrides: Sequence[str] = (), video: bool = False,
 ) -> list[Job]:
-    """All jobs of a sweep, each validated (a bad scenario fails here, before any run)."""
+    """All jobs of a sweep, each validated (a bad scenario fails here, before any run).
+    With ``video``, the first seed of each (scenario, controller) is also rendered and
+    tracked (video.mp4, tracked.csv, tracking error in its summary)."""
     jobs = []
     for name in scenarios:
         path = str(scenario.resolve_path(name))
@@ -99,7 +108,8 @@ def plan(
             for i in range(seeds):
                 seed = scn.seed + i
                 jobs.append(Job(path, tuple(overrides), controller, seed,
-                                str(run_dir(out, scn.name, controller, seed)), keep_log=i == 0))
+                                str(run_dir(out, scn.name, controller, seed)), keep_log=i == 0,
+                                video=video and i == 0))
     return jobs
 
 
