@@ -10,6 +10,8 @@ instant and nothing is computed twice.
 
 from __future__ import annotations
 
+import functools
+
 import mujoco
 import numpy as np
 
@@ -31,6 +33,65 @@ def pitch_from_quat(quat: np.ndarray) -> np.ndarray:
     fx = 1.0 - 2.0 * (y * y + z * z)
     fy = 2.0 * (x * y + w * z)
     return np.arctan2(fz, np.hypot(fx, fy))
+
+
+def read_geometry(model: mujoco.MjModel, prefix: str = "") -> RoverGeometry:
+    """Side-plane geometry of the rover read off a compiled model at zero joint angles,
+    in the chassis frame (``prefix``: the rover's names prefix in that model)."""
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+
+    def find(kind: mujoco.mjtObj, name: str) -> int:
+        i = mujoco.mj_name2id(model, kind, prefix + name)
+        if i < 0:
+            raise KeyError(f"the model has no {kind.name.removeprefix('mjOBJ_').lower()} {prefix + name!r}")
+        return i
+
+    chassis = find(_OBJ.mjOBJ_BODY, names.CHASSIS)
+    origin, rot = d.xpos[chassis], d.xmat[chassis].reshape(3, 3)
+
+    def local(p):
+        return rot.T @ (p - origin)
+
+    pivot = local(d.xanchor[find(_OBJ.mjOBJ_JOINT, names.BOGIES[0])])
+    rear = local(d.xanchor[find(_OBJ.mjOBJ_JOINT, names.BOGIES[2])])
+    wheels = [find(_OBJ.mjOBJ_BODY, n) for n in names.WHEEL_JOINTS[:3]]
+    front, middle, back = (local(d.xpos[i]) for i in wheels)
+    return RoverGeometry(
+        wheel_radius=float(model.geom_size[model.body_geomadr[wheels[0]]][0]),
+        pivot=(float(pivot[0]), float(pivot[2])),
+        front=(float(front[0]), float(front[2])),
+        middle=(float(middle[0]), float(middle[2])),
+        rear_pivot=(float(rear[0]), float(rear[2])),
+        back_dy=float(back[1] - rear[1]),
+        back_dz=float(back[2] - rear[2]),
+    )
+
+
+@functools.cache
+def rover_geometry() -> RoverGeometry:
+    """The geometry of the rover file alone (for checks that need no scene)."""
+    return read_geometry(mujoco.MjModel.from_xml_path(str(arena.MODEL_PATH)))
+
+
+def check_start(scenario, geometry: RoverGeometry) -> None:
+    """Raise ScenarioError unless the ground under every wheel is flat wherever the start
+    jitter may put the rover: a rover put down on (or in) the obstacle is an impossible
+    scenario, not a simulation."""
+    from rover_sim.scenario import ScenarioError
+
+    x0, r, jitter = scenario.rover.start_x, geometry.wheel_radius, scenario.rover.start_jitter
+    lo = x0 + geometry.rear_pivot[0] - geometry.middle[0] - r - jitter
+    hi = x0 + geometry.front[0] - geometry.middle[0] + r + jitter
+    ground = arena.ground_polyline(scenario)
+    inside = (ground[:, 0] > lo) & (ground[:, 0] < hi)
+    z = np.concatenate([np.interp([lo, hi], *ground.T), ground[inside, 1]])
+    if np.ptp(z) > 1e-9:
+        raise ScenarioError(
+            f"{scenario.name}: terrain: the ground under the rover at its start (wheels from "
+            f"x = {lo:.3f} to {hi:.3f} m, start jitter included) is not flat; start the "
+            f"obstacle beyond x = {hi:.3f} m (terrain.x) or move rover.start_x back"
+        )
 
 
 class Simulation:
@@ -60,7 +121,8 @@ class Simulation:
         self.s_wheel_vel = self._sensor(names.TRUTH_WHEEL_VEL)
         self.s_chassis_pos = self._sensor([names.TRUTH_CHASSIS_POS])
         self.s_chassis_quat = self._sensor([names.TRUTH_CHASSIS_QUAT])
-        self.geometry = self._geometry()
+        self.geometry = read_geometry(m, names.PREFIX)
+        check_start(scenario, self.geometry)
         self.reset()
 
     def _id(self, kind: mujoco.mjtObj, name: str) -> int:
@@ -74,37 +136,14 @@ class Simulation:
         ids = [self._id(_OBJ.mjOBJ_SENSOR, n) for n in sensor_names]
         return np.concatenate([np.arange(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i]) for i in ids])
 
-    def _geometry(self) -> RoverGeometry:
-        """Side-plane geometry read off the compiled model at zero joint angles."""
-        m, d = self.model, mujoco.MjData(self.model)
-        mujoco.mj_kinematics(m, d)
-        origin = d.xpos[self.chassis_id]
-        rot = d.xmat[self.chassis_id].reshape(3, 3)
-
-        def local(p):
-            return rot.T @ (p - origin)
-
-        pivot = local(d.xanchor[self.bogie_joint[0]])
-        rear = local(d.xanchor[self.bogie_joint[2]])
-        front, middle, back = (local(d.xpos[i]) for i in self.wheel_body[:3])
-        wheel_geom = m.body_geomadr[self.wheel_body[0]]
-        return RoverGeometry(
-            wheel_radius=float(m.geom_size[wheel_geom][0]),
-            pivot=(float(pivot[0]), float(pivot[2])),
-            front=(float(front[0]), float(front[2])),
-            middle=(float(middle[0]), float(middle[2])),
-            rear_pivot=(float(rear[0]), float(rear[2])),
-            back_dy=float(back[1] - rear[1]),
-            back_dz=float(back[2] - rear[2]),
-        )
-
     def reset(self) -> None:
         """Put the rover at its start on the ground, wheels just touching."""
         mujoco.mj_resetData(self.model, self.data)
         x0 = self.start_x
         ground_z = float(np.interp(x0, *arena.ground_polyline(self.scenario).T))
         q = self.data.qpos
-        q[self.root_qpos : self.root_qpos + 3] = [x0, 0.0, ground_z + 1e-3]
+        # The root frame is the chassis frame: put the middle wheels at x0.
+        q[self.root_qpos : self.root_qpos + 3] = [x0 - self.geometry.middle[0], 0.0, ground_z + 1e-3]
         mujoco.mj_forward(self.model, self.data)
         self._warnings = self.data.warning.number.copy()
 

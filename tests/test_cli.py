@@ -51,3 +51,9 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, fragmen
     assert fragment in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
     assert (out / "summary.json").read_text() == "previous"
+
+
+def test_rover_put_down_on_the_obstacle_is_bad_input(tmp_path):
+    p = cli("run", "step_carpet", "--set", "terrain.x=0.2", "--out", str(tmp_path / "o"))
+    assert p.returncode == 2 and "is not flat" in p.stderr and "terrain.x" in p.stderr
+    assert not (tmp_path / "o").exists()

@@ -10,7 +10,7 @@ from rover_sim.tracking import Tracker, missing_count, tracking_error
 from rover_sim.video import frame_samples, render_video, scene_model
 
 SMALL = {
-    "terrain": {"type": "step", "x": 0.1, "height": 0.08},
+    "terrain": {"type": "step", "x": 0.4, "height": 0.08},
     "duration": 2.0,
     "rover": {"speed": 0.1},
     "camera": {"width": 320, "height": 180},

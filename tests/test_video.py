@@ -12,7 +12,7 @@ from rover_sim.calibration import Calibration
 from rover_sim.video import frame_samples, render_and_track, track_video
 
 CLIP = {
-    "terrain": {"type": "step", "x": 0.1, "height": 0.08},
+    "terrain": {"type": "step", "x": 0.4, "height": 0.08},
     "duration": 2.0,
     "rover": {"speed": 0.1},
     "camera": {"width": 640, "height": 360},
