@@ -17,7 +17,6 @@ import time
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
 
 from rover_sim import scenario  # noqa: E402
 from rover_sim.runner import run  # noqa: E402
@@ -42,7 +41,7 @@ def closed(scn: scenario.Scenario) -> float:
 
 
 def main(names: list[str], repeats: int = 5) -> None:
-    print(f"| scenario | bare mj_step (s) | closed loop (s) | ratio | real-time factor |")
+    print("| scenario | bare mj_step (s) | closed loop (s) | ratio | real-time factor |")
     print("|---|---|---|---|---|")
     for name in names:
         scn = scenario.load(name)

@@ -70,13 +70,12 @@ def _add_surface(arena: mjcf.RootElement, ground: np.ndarray, scenario: Scenario
             )
             continue
         verts = [
-            (x, y, z)
-            for x, ztop in ((xa, za), (xb, zb))
-            for y in (-w, w)
-            for z in (base_z, ztop)
+            (x, y, z) for x, ztop in ((xa, za), (xb, zb)) for y in (-w, w) for z in (base_z, ztop)
         ]
         arena.asset.add("mesh", name=f"terrain_{i}", vertex=np.ravel(verts))
-        arena.worldbody.add("geom", name=f"terrain_{i}", dclass=kind, type="mesh", mesh=f"terrain_{i}")
+        arena.worldbody.add(
+            "geom", name=f"terrain_{i}", dclass=kind, type="mesh", mesh=f"terrain_{i}"
+        )
 
 
 def _geom_params(mat: Material) -> dict:
@@ -104,7 +103,9 @@ def build(scenario: Scenario) -> mjcf.RootElement:
     arena.option.impratio = 10
     arena.visual.headlight.ambient = [0.4, 0.4, 0.4]
     arena.visual.headlight.diffuse = [0.6, 0.6, 0.6]
-    arena.worldbody.add("light", pos=[0, -1, 3], dir=[0, 0.3, -1], directional=True, castshadow=False)
+    arena.worldbody.add(
+        "light", pos=[0, -1, 3], dir=[0, 0.3, -1], directional=True, castshadow=False
+    )
     _add_surface(arena, ground_polyline(scenario), scenario)
     rover = load_rover()
     frame = arena.attach(rover)

@@ -55,8 +55,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"({s['real_time_factor']:.0f}x real time)"
     )
     if s.get("tracking_rmse_m") is not None:
-        print(f"tracking error against the simulator: RMS {1000 * s['tracking_rmse_m']:.2f} mm, "
-              f"max {1000 * s['tracking_max_m']:.2f} mm, {s['tracking_missing']} wheel-frames missing")
+        print(
+            f"tracking error against the simulator: RMS {1000 * s['tracking_rmse_m']:.2f} mm, "
+            f"max {1000 * s['tracking_max_m']:.2f} mm, {s['tracking_missing']} wheel-frames missing"
+        )
     extra = ", video.mp4" if args.video else ""
     print(f"wrote {out}/summary.json, log.npz, scenario.toml{extra}")
     return 0
@@ -123,9 +125,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     paths = compare.write_tables(summaries, out, baseline=controllers[0])
     for name in args.scenarios:
         scn = scenario.load(name, args.set)
-        logs = {c: outputs.read_log(compare.run_dir(out, scn.name, c, scn.seed))
-                for c in controllers
-                if (compare.run_dir(out, scn.name, c, scn.seed) / "log.npz").is_file()}
+        logs = {
+            c: outputs.read_log(compare.run_dir(out, scn.name, c, scn.seed))
+            for c in controllers
+            if (compare.run_dir(out, scn.name, c, scn.seed) / "log.npz").is_file()
+        }
         if logs:
             plots.comparison_figures(logs, scn.name, out / "figures" / scn.name)
     failed = [s for s in summaries if "error" in s]
@@ -134,8 +138,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(Path(paths["markdown"]).read_text())
     print(f"table: {paths['markdown']} and {paths['csv']}")
     print(f"figures: {out / 'figures'}/<scenario>/*.png")
-    print(f"runs: {out / 'runs'}/<scenario>/<controller>_seed<N>/"
-          + (" (first seeds with video.mp4)" if args.video else ""))
+    print(
+        f"runs: {out / 'runs'}/<scenario>/<controller>_seed<N>/"
+        + (" (first seeds with video.mp4)" if args.video else "")
+    )
     return 1 if failed else 0
 
 
@@ -148,37 +154,65 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", help="controller type (overrides controller.type)")
     p.add_argument("--seed", type=int, help="run seed (sensor noise, stones)")
     p.add_argument("--out", help="output directory (default runs/<name>_<controller>_seed<seed>)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario value, e.g. terrain.height=0.1 (repeatable)")
-    p.add_argument("--video", action="store_true",
-                   help="render the side camera to video.mp4 and track the wheel markers")
-    p.add_argument("--track", action="store_true",
-                   help="render and track the wheel markers without writing a video")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario value, e.g. terrain.height=0.1 (repeatable)",
+    )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="render the side camera to video.mp4 and track the wheel markers",
+    )
+    p.add_argument(
+        "--track",
+        action="store_true",
+        help="render and track the wheel markers without writing a video",
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("track", help="track the wheel markers in a video file")
     p.add_argument("video", help="an MP4 (or any video PyAV reads)")
-    p.add_argument("--calibration", required=True,
-                   help="calibration.json (written beside a run's video)")
+    p.add_argument(
+        "--calibration", required=True, help="calibration.json (written beside a run's video)"
+    )
     p.add_argument("--out", help="CSV of tracked wheel centres (default VIDEO.tracked.csv)")
     p.set_defaults(func=cmd_track)
 
     p = sub.add_parser("compare", help="run scenarios x controllers x seeds and tabulate")
     p.add_argument("scenarios", nargs="+", help="scenario files or shipped names")
-    p.add_argument("--controllers", default="fixed,smac,oracle",
-                   help="comma-separated; the first is the baseline (default fixed,smac,oracle)")
+    p.add_argument(
+        "--controllers",
+        default="fixed,smac,oracle",
+        help="comma-separated; the first is the baseline (default fixed,smac,oracle)",
+    )
     p.add_argument("--seeds", type=int, default=3, help="seeds per scenario (default 3)")
-    p.add_argument("--jobs", type=int, default=_cores(), help="worker processes (default: all cores)")
+    p.add_argument(
+        "--jobs", type=int, default=_cores(), help="worker processes (default: all cores)"
+    )
     p.add_argument("--out", default="runs/compare", help="output directory")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a value in every scenario (repeatable)")
-    p.add_argument("--video", action="store_true",
-                   help="render and track the first seed of every scenario and controller")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a value in every scenario (repeatable)",
+    )
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="render and track the first seed of every scenario and controller",
+    )
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("plot", help="draw the paper's figures from a run directory")
-    p.add_argument("figure", choices=("belief", "run"),
-                   help="belief: figure 3; run: figures 5, 6, 7 and slip velocity")
+    p.add_argument(
+        "figure",
+        choices=("belief", "run"),
+        help="belief: figure 3; run: figures 5, 6, 7 and slip velocity",
+    )
     p.add_argument("run_dir")
     p.add_argument("--times", type=float, nargs="+", help="belief: times to show (s)")
     p.add_argument("--out", help="directory for the PNG files (default: the run directory)")

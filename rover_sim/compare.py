@@ -77,8 +77,12 @@ def _run_job(job: Job) -> dict:
     try:
         result = run(scn)
     except SimulationError as err:
-        summary = {"scenario": scn.name, "controller": job.controller, "seed": job.seed,
-                   "error": str(err)}
+        summary = {
+            "scenario": scn.name,
+            "controller": job.controller,
+            "seed": job.seed,
+            "error": str(err),
+        }
         outputs.write_json(out / "summary.json", summary)
         return summary
     if job.video:
@@ -95,8 +99,12 @@ def _run_job(job: Job) -> dict:
 
 
 def plan(
-    scenarios: Sequence[str], controllers: Sequence[str], seeds: int, out: Path,
-    overrides: Sequence[str] = (), video: bool = False,
+    scenarios: Sequence[str],
+    controllers: Sequence[str],
+    seeds: int,
+    out: Path,
+    overrides: Sequence[str] = (),
+    video: bool = False,
 ) -> list[Job]:
     """All jobs of a sweep, each validated (a bad scenario fails here, before any run).
     With ``video``, the first seed of each (scenario, controller) is also rendered and
@@ -109,9 +117,17 @@ def plan(
             check_start(scn, rover_geometry())
             for i in range(seeds):
                 seed = scn.seed + i
-                jobs.append(Job(path, tuple(overrides), controller, seed,
-                                str(run_dir(out, scn.name, controller, seed)), keep_log=i == 0,
-                                video=video and i == 0))
+                jobs.append(
+                    Job(
+                        path,
+                        tuple(overrides),
+                        controller,
+                        seed,
+                        str(run_dir(out, scn.name, controller, seed)),
+                        keep_log=i == 0,
+                        video=video and i == 0,
+                    )
+                )
     return jobs
 
 
@@ -176,21 +192,31 @@ def _relative(diff: Estimate, base: Estimate) -> str:
 def markdown(table: dict, diffs: dict, baseline: str = "fixed") -> str:
     """Two tables: every metric as mean [95 % CI]; differences against the baseline."""
     head = [f"{m.label}" + (f" ({m.unit})" if m.unit else "") for m in METRICS]
-    lines = ["| scenario | controller | n | " + " | ".join(head) + " |",
-             "|" + "---|" * (len(head) + 3)]
+    lines = [
+        "| scenario | controller | n | " + " | ".join(head) + " |",
+        "|" + "---|" * (len(head) + 3),
+    ]
     for (name, controller), est in sorted(table.items()):
         n = max(e.n for e in est.values())
         cells = [est[m.key].format(m.fmt) for m in METRICS]
         lines.append(f"| {name} | {controller} | {n} | " + " | ".join(cells) + " |")
     if diffs:
-        lines += ["", f"Paired differences against `{baseline}` (mean [95 % CI]; * = the "
-                  "interval excludes zero; relative change in brackets):", "",
-                  "| scenario | controller | " + " | ".join(head) + " |",
-                  "|" + "---|" * (len(head) + 2)]
+        lines += [
+            "",
+            f"Paired differences against `{baseline}` (mean [95 % CI]; * = the "
+            "interval excludes zero; relative change in brackets):",
+            "",
+            "| scenario | controller | " + " | ".join(head) + " |",
+            "|" + "---|" * (len(head) + 2),
+        ]
         for (name, controller), est in sorted(diffs.items()):
             base = table[name, baseline]
-            cells = [est[m.key].format(m.fmt) + ("*" if est[m.key].significant else "")
-                     + _relative(est[m.key], base[m.key]) for m in METRICS]
+            cells = [
+                est[m.key].format(m.fmt)
+                + ("*" if est[m.key].significant else "")
+                + _relative(est[m.key], base[m.key])
+                for m in METRICS
+            ]
             lines.append(f"| {name} | {controller} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -210,8 +236,11 @@ def csv_text(table: dict, diffs: dict) -> str:
 
 def write_tables(summaries: list[dict], out: Path, baseline: str = "fixed") -> dict[str, Path]:
     table, diffs = aggregate(summaries, baseline)
-    paths = {"markdown": out / "comparison.md", "csv": out / "comparison.csv",
-             "summaries": out / "summaries.json"}
+    paths = {
+        "markdown": out / "comparison.md",
+        "csv": out / "comparison.csv",
+        "summaries": out / "summaries.json",
+    }
     outputs.write_atomic(paths["markdown"], markdown(table, diffs, baseline).encode())
     outputs.write_atomic(paths["csv"], csv_text(table, diffs).encode())
     outputs.write_atomic(paths["summaries"], (json.dumps(summaries, indent=1) + "\n").encode())

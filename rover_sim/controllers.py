@@ -25,8 +25,7 @@ def start_height(scenario: Scenario, sim: Simulation) -> float:
 
 
 def make_estimator(scenario: Scenario, sim: Simulation) -> SmacEstimator:
-    return SmacEstimator(sim.geometry, scenario.estimator, sim.start_x,
-                         start_height(scenario, sim))
+    return SmacEstimator(sim.geometry, scenario.estimator, sim.start_x, start_height(scenario, sim))
 
 
 def _fixed(scenario: Scenario, sim: Simulation, path: WheelCentrePath) -> Controller:
@@ -34,15 +33,22 @@ def _fixed(scenario: Scenario, sim: Simulation, path: WheelCentrePath) -> Contro
 
 
 def _smac(scenario: Scenario, sim: Simulation, path: WheelCentrePath) -> Controller:
-    return SmacController(sim.geometry, scenario.rover.speed, scenario.control_dt,
-                          scenario.estimator, sim.start_x,
-                          start_height(scenario, sim), scenario.controller.max_factor)
+    return SmacController(
+        sim.geometry,
+        scenario.rover.speed,
+        scenario.control_dt,
+        scenario.estimator,
+        sim.start_x,
+        start_height(scenario, sim),
+        scenario.controller.max_factor,
+    )
 
 
 def _oracle(scenario: Scenario, sim: Simulation, path: WheelCentrePath) -> Controller:
     c = scenario.controller
-    return OracleController(sim, path, scenario.rover.speed, scenario.control_dt,
-                            c.max_factor, c.face_angle)
+    return OracleController(
+        sim, path, scenario.rover.speed, scenario.control_dt, c.max_factor, c.face_angle
+    )
 
 
 CONTROLLERS: dict[str, Callable[[Scenario, Simulation, WheelCentrePath], Controller]] = {

@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class Material:
-    friction: float = field(metadata={"min": 0.01, "max": 3.0, "doc": "sliding friction coefficient"})
+    friction: float = field(
+        metadata={"min": 0.01, "max": 3.0, "doc": "sliding friction coefficient"}
+    )
     rolling: float = field(metadata={"min": 0.0, "max": 0.05, "doc": "rolling friction, m"})
     timeconst: float = field(metadata={"min": 0.002, "max": 0.5, "doc": "solref time constant, s"})
     dampratio: float = field(metadata={"min": 0.1, "max": 10.0, "doc": "solref damping ratio"})

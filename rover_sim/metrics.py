@@ -49,7 +49,8 @@ def summarize(log: dict, path: WheelCentrePath, span: tuple[float, float], dt: f
     max_pitch = float(np.abs(log["chassis_pose"][:, 2]).max())
     traverse_time = traverse(log, span, path.radius)
     by_position = {
-        pos: float(abs_slip[:, [i, i + 3]].mean()) for i, pos in enumerate(("front", "middle", "back"))
+        pos: float(abs_slip[:, [i, i + 3]].mean())
+        for i, pos in enumerate(("front", "middle", "back"))
     }
     return {
         "success": bool(traverse_time is not None and max_pitch < FLIP_PITCH),

@@ -25,8 +25,15 @@ from smac.measurement import SIDES, Measurement
 
 
 class OracleController:
-    def __init__(self, sim: Simulation, path: WheelCentrePath, speed: float, dt: float,
-                 max_factor: float = 3.0, face_angle: float = math.radians(60.0)):
+    def __init__(
+        self,
+        sim: Simulation,
+        path: WheelCentrePath,
+        speed: float,
+        dt: float,
+        max_factor: float = 3.0,
+        face_angle: float = math.radians(60.0),
+    ):
         self.sim, self.path = sim, path
         self.speed, self.dt = speed, dt
         self.face_angle = face_angle
@@ -45,8 +52,9 @@ class OracleController:
         ds = self.speed * self.dt
         disp = []
         for k, side in enumerate(SIDES):
-            d = side_displacements(sim.geometry, self._polyline, tuple(fronts[k]), ds, theta,
-                                   side, self._beta[k])
+            d = side_displacements(
+                sim.geometry, self._polyline, tuple(fronts[k]), ds, theta, side, self._beta[k]
+            )
             self._beta[k] = d.beta
             if math.atan2(tangent[k, 1], tangent[k, 0]) > self.face_angle and d.middle > 0:
                 scale = ds / d.middle

@@ -60,8 +60,9 @@ def belief_sequence(log: Mapping, scenario: Scenario, times: Sequence[float], pa
     params = scenario.estimator
     snap_t = log["belief_t"]
     picks = sorted({int(np.argmin(np.abs(snap_t - t))) for t in times})
-    fig, axes = plt.subplots(2, len(picks), figsize=(3.6 * len(picks), 5.6), squeeze=False,
-                             sharey="row")
+    fig, axes = plt.subplots(
+        2, len(picks), figsize=(3.6 * len(picks), 5.6), squeeze=False, sharey="row"
+    )
     px = log["profile_x"][0]
     for col, i in enumerate(picks):
         t = snap_t[i]
@@ -75,21 +76,35 @@ def belief_sequence(log: Mapping, scenario: Scenario, times: Sequence[float], pa
 
         beta, phi, theta = log["meas_pitch"][k], log["meas_bogie"][k, 0], log["meas_bogie"][k, 2]
         front = tuple(float(v) for v in front_relative(geom, float(beta), float(phi)))
-        back = tuple(float(v) for v in back_relative(geom, float(beta), float(phi), float(theta), 0))
-        sensor = likelihood(log_likelihood(grid, profile, front, back, params.sigma_front,
-                                           params.sigma_back))
+        back = tuple(
+            float(v) for v in back_relative(geom, float(beta), float(phi), float(theta), 0)
+        )
+        sensor = likelihood(
+            log_likelihood(grid, profile, front, back, params.sigma_front, params.sigma_back)
+        )
         dx = grid[1] - grid[0]
         ax = axes[0, col]
         ax.plot(grid, belief / dx, color="k", label="belief")
         if sensor.sum() > 0:
-            ax.plot(grid, sensor / sensor.sum() / dx, color="tab:blue", alpha=0.8,
-                    label="sensor model (uniform prior)")
+            ax.plot(
+                grid,
+                sensor / sensor.sum() / dx,
+                color="tab:blue",
+                alpha=0.8,
+                label="sensor model (uniform prior)",
+            )
         ax.axvline(log["wheel_center_true"][k, 1, 0], color="tab:red", ls=":", label="true x")
         ax.set_title(f"t = {t:.1f} s")
         ax.set_xlabel("middle wheel x (m)")
         ax = axes[1, col]
-        ax.plot(log["path_true"][:, 0], log["path_true"][:, 1], color="0.6", lw=2.5, alpha=0.6,
-                label="true wheel-centre path")
+        ax.plot(
+            log["path_true"][:, 0],
+            log["path_true"][:, 1],
+            color="0.6",
+            lw=2.5,
+            alpha=0.6,
+            label="true wheel-centre path",
+        )
         ax.plot(px[known], pz[known], color="tab:red", lw=1, label="profiled terrain")
         est = log["wheel_center_est"][k, :3]
         ax.plot(est[[1, 0]][:, 0], est[[1, 0]][:, 1], "g-o", ms=4, label="rover (estimated)")
@@ -115,7 +130,9 @@ def profile_vs_true(logs: Mapping[str, Mapping], title: str, path: Path) -> Path
         for name, log in logs.items():
             if "wheel_center_est" in log:
                 est = log["wheel_center_est"][:, i]
-                ax.plot(est[:, 0], est[:, 1], color=COLOURS.get(name), lw=1, label=f"profiled ({name})")
+                ax.plot(
+                    est[:, 0], est[:, 1], color=COLOURS.get(name), lw=1, label=f"profiled ({name})"
+                )
         ax.set_ylabel(f"{pos} wheel z (m)")
         ax.legend(fontsize=7, loc="upper left")
     axes[-1].set_xlabel("x (m)")
@@ -129,11 +146,23 @@ def front_wheel_xz(logs: Mapping[str, Mapping], title: str, path: Path) -> Path:
     for name, log in logs.items():
         c = COLOURS.get(name)
         for ax, j in zip(axes, (0, 1)):
-            ax.plot(log["t"], log["wheel_center_true"][:, 0, j], color=c, lw=2.5, alpha=0.4,
-                    label=f"true ({name})")
+            ax.plot(
+                log["t"],
+                log["wheel_center_true"][:, 0, j],
+                color=c,
+                lw=2.5,
+                alpha=0.4,
+                label=f"true ({name})",
+            )
             if "wheel_center_est" in log:
-                ax.plot(log["t"], log["wheel_center_est"][:, 0, j], color=c, lw=1, ls="--",
-                        label=f"profiled ({name})")
+                ax.plot(
+                    log["t"],
+                    log["wheel_center_est"][:, 0, j],
+                    color=c,
+                    lw=1,
+                    ls="--",
+                    label=f"profiled ({name})",
+                )
     axes[0].set_ylabel("front wheel x (m)")
     axes[1].set_ylabel("front wheel z (m)")
     axes[1].set_xlabel("t (s)")
@@ -144,17 +173,25 @@ def front_wheel_xz(logs: Mapping[str, Mapping], title: str, path: Path) -> Path:
 
 def wheel_speeds(logs: Mapping[str, Mapping], title: str, path: Path) -> Path:
     """Figure 7: commanded, ideal no-slip (v_t / r) and actual wheel speeds, left side."""
-    fig, axes = plt.subplots(3, len(logs), figsize=(4.5 * len(logs), 7.5), sharex=True,
-                             sharey=True, squeeze=False)
+    fig, axes = plt.subplots(
+        3, len(logs), figsize=(4.5 * len(logs), 7.5), sharex=True, sharey=True, squeeze=False
+    )
     for col, (name, log) in enumerate(logs.items()):
         r = float(log["wheel_radius"])
         ideal = log["wheel_speed"] - log["slip_velocity"] / r
         for row, pos in enumerate(POSITIONS):
             ax = axes[row, col]
             ax.plot(log["t"], ideal[:, row], color="tab:red", lw=1, label="ideal no-slip")
-            ax.plot(log["t"], log["wheel_speed"][:, row], color="k", lw=0.8, alpha=0.7, label="actual")
-            ax.plot(log["t"], log["wheel_speed_cmd"][:, row], color="tab:blue", lw=1.2,
-                    label="commanded")
+            ax.plot(
+                log["t"], log["wheel_speed"][:, row], color="k", lw=0.8, alpha=0.7, label="actual"
+            )
+            ax.plot(
+                log["t"],
+                log["wheel_speed_cmd"][:, row],
+                color="tab:blue",
+                lw=1.2,
+                label="commanded",
+            )
             ax.set_title(f"{name}: {pos} wheel", fontsize=9)
             if col == 0:
                 ax.set_ylabel("wheel speed (rad/s)")
@@ -173,8 +210,13 @@ def slip_velocity(logs: Mapping[str, Mapping], title: str, path: Path) -> Path:
     for row, pos in enumerate(POSITIONS):
         ax = axes[row]
         for name, log in logs.items():
-            ax.plot(log["t"], 1000 * log["slip_velocity"][:, row], color=COLOURS.get(name), lw=0.9,
-                    label=name)
+            ax.plot(
+                log["t"],
+                1000 * log["slip_velocity"][:, row],
+                color=COLOURS.get(name),
+                lw=0.9,
+                label=name,
+            )
         ax.set_ylabel(f"{pos} slip (mm/s)")
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("t (s)")

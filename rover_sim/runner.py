@@ -101,8 +101,12 @@ class EstimateLog:
             beliefs = self.estimator.beliefs
             _, profile_z = self.estimator.profile_arrays()
             self.snapshots.append(
-                (est.t, np.array([b.grid for b in beliefs]), np.array([b.values for b in beliefs]),
-                 profile_z)
+                (
+                    est.t,
+                    np.array([b.grid for b in beliefs]),
+                    np.array([b.values for b in beliefs]),
+                    profile_z,
+                )
             )
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -157,8 +161,13 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
 
     log = Log(sim, n)
     bar = tqdm(
-        total=n, disable=not progress, delay=2.0, mininterval=0.5, unit="step",
-        desc=f"{scenario.name} [{scenario.controller.type}]", leave=False,
+        total=n,
+        disable=not progress,
+        delay=2.0,
+        mininterval=0.5,
+        unit="step",
+        desc=f"{scenario.name} [{scenario.controller.type}]",
+        leave=False,
     )
     with bar:
         for k in range(n):

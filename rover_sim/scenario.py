@@ -71,11 +71,17 @@ class GroundConfig:
 @dataclass(frozen=True)
 class RoverConfig:
     speed: float = field(default=0.03, metadata={"min": 0.001, "max": 0.5, "doc": "m/s"})
-    start_x: float = field(default=0.0, metadata={"min": -0.5, "max": 50.0, "doc": "middle wheel x, m"})
+    start_x: float = field(
+        default=0.0, metadata={"min": -0.5, "max": 50.0, "doc": "middle wheel x, m"}
+    )
     start_jitter: float = field(
         default=0.01,
-        metadata={"min": 0.0, "max": 0.1, "doc": "the start x is drawn uniformly within "
-                  "+-start_jitter from the run seed (a rover placed by hand), m"},
+        metadata={
+            "min": 0.0,
+            "max": 0.1,
+            "doc": "the start x is drawn uniformly within "
+            "+-start_jitter from the run seed (a rover placed by hand), m",
+        },
     )
 
 
@@ -89,13 +95,20 @@ class ControllerConfig:
     )
     max_factor: float = field(
         default=3.0,
-        metadata={"min": 1.0, "max": 100.0, "doc": "smac/oracle commands are clipped to "
-                  "[0, max_factor * speed / r]"},
+        metadata={
+            "min": 1.0,
+            "max": 100.0,
+            "doc": "smac/oracle commands are clipped to [0, max_factor * speed / r]",
+        },
     )
     face_angle: float = field(
         default=1.0472,
-        metadata={"min": 0.0, "max": 1.5708, "doc": "oracle: on a face steeper than this "
-                  "(rad) the front wheel is pushed, the middle wheel sets the speed"},
+        metadata={
+            "min": 0.0,
+            "max": 1.5708,
+            "doc": "oracle: on a face steeper than this "
+            "(rad) the front wheel is pushed, the middle wheel sets the speed",
+        },
     )
 
 
@@ -111,12 +124,18 @@ class SimConfig:
 class SensorConfig:
     """Measurement noise, drawn from the run's seeded generator."""
 
-    pitch_noise: float = field(default=0.001, metadata={"min": 0.0, "max": 0.5, "doc": "IMU pitch sigma, rad"})
-    bogie_noise: float = field(default=0.001, metadata={"min": 0.0, "max": 0.5, "doc": "bogie angle sigma, rad"})
+    pitch_noise: float = field(
+        default=0.001, metadata={"min": 0.0, "max": 0.5, "doc": "IMU pitch sigma, rad"}
+    )
+    bogie_noise: float = field(
+        default=0.001, metadata={"min": 0.0, "max": 0.5, "doc": "bogie angle sigma, rad"}
+    )
     encoder_ticks: int = field(
         default=4096, metadata={"min": 0, "max": 1 << 24, "doc": "ticks per wheel turn; 0: ideal"}
     )
-    rate_noise: float = field(default=0.0, metadata={"min": 0.0, "max": 10.0, "doc": "encoder rate sigma, rad/s"})
+    rate_noise: float = field(
+        default=0.0, metadata={"min": 0.0, "max": 10.0, "doc": "encoder rate sigma, rad/s"}
+    )
     dropout: float = field(
         default=0.0, metadata={"min": 0.0, "max": 1.0, "doc": "probability that a reading is NaN"}
     )
@@ -134,7 +153,11 @@ class CameraConfig:
     fps: float = field(default=25.0, metadata={"min": 1.0, "max": 240.0, "doc": "frames/s"})
     px_per_cm: float = field(
         default=5.75,
-        metadata={"min": 0.5, "max": 50.0, "doc": "on the wheel plane at 720 px image height; sets fovy"},
+        metadata={
+            "min": 0.5,
+            "max": 50.0,
+            "doc": "on the wheel plane at 720 px image height; sets fovy",
+        },
     )
 
 
@@ -243,7 +266,9 @@ def _build(cls: type, table: Any, where: str, section: str, skip: tuple[str, ...
         if key not in fields:
             allowed = ", ".join(fields) or "none"
             raise ScenarioError(f"{where}: {section}.{key}: unknown key; allowed: {allowed}")
-        kwargs[key] = _check_value(where, f"{section}.{key}", value, hints[key], fields[key].metadata)
+        kwargs[key] = _check_value(
+            where, f"{section}.{key}", value, hints[key], fields[key].metadata
+        )
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as err:
@@ -276,9 +301,7 @@ def from_dict(raw: dict, where: str = "<scenario>") -> Scenario:
     sections = {
         name: _build(cls, raw.get(name, {}), where, name) for name, cls in _SECTIONS.items()
     }
-    scenario = Scenario(
-        terrain=_build_terrain(raw.get("terrain", {}), where), **top, **sections
-    )
+    scenario = Scenario(terrain=_build_terrain(raw.get("terrain", {}), where), **top, **sections)
     ratio = scenario.control_dt / scenario.sim.timestep
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ScenarioError(
@@ -297,7 +320,9 @@ def resolve_path(name_or_path: str | Path) -> Path:
     if shipped.is_file():
         return shipped
     names = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
-    raise ScenarioError(f"{name_or_path}: no such scenario file or shipped scenario; shipped: {names}")
+    raise ScenarioError(
+        f"{name_or_path}: no such scenario file or shipped scenario; shipped: {names}"
+    )
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

@@ -44,7 +44,9 @@ def read_geometry(model: mujoco.MjModel, prefix: str = "") -> RoverGeometry:
     def find(kind: mujoco.mjtObj, name: str) -> int:
         i = mujoco.mj_name2id(model, kind, prefix + name)
         if i < 0:
-            raise KeyError(f"the model has no {kind.name.removeprefix('mjOBJ_').lower()} {prefix + name!r}")
+            raise KeyError(
+                f"the model has no {kind.name.removeprefix('mjOBJ_').lower()} {prefix + name!r}"
+            )
         return i
 
     chassis = find(_OBJ.mjOBJ_BODY, names.CHASSIS)
@@ -106,9 +108,15 @@ class Simulation:
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.chassis_id = self._id(_OBJ.mjOBJ_BODY, names.scoped(names.CHASSIS))
-        self.wheel_body = np.array([self._id(_OBJ.mjOBJ_BODY, names.scoped(n)) for n in names.WHEEL_JOINTS])
-        self.bogie_joint = np.array([self._id(_OBJ.mjOBJ_JOINT, names.scoped(n)) for n in names.BOGIES])
-        self.actuator = np.array([self._id(_OBJ.mjOBJ_ACTUATOR, names.scoped(n)) for n in names.MOTORS])
+        self.wheel_body = np.array(
+            [self._id(_OBJ.mjOBJ_BODY, names.scoped(n)) for n in names.WHEEL_JOINTS]
+        )
+        self.bogie_joint = np.array(
+            [self._id(_OBJ.mjOBJ_JOINT, names.scoped(n)) for n in names.BOGIES]
+        )
+        self.actuator = np.array(
+            [self._id(_OBJ.mjOBJ_ACTUATOR, names.scoped(n)) for n in names.MOTORS]
+        )
         self.root_qpos = m.jnt_qposadr[self._id(_OBJ.mjOBJ_JOINT, names.ROOT_ATTACHED)]
         scoped = names.scoped
         # Index arrays into sensordata.
@@ -134,7 +142,9 @@ class Simulation:
     def _sensor(self, sensor_names) -> np.ndarray:
         m = self.model
         ids = [self._id(_OBJ.mjOBJ_SENSOR, n) for n in sensor_names]
-        return np.concatenate([np.arange(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i]) for i in ids])
+        return np.concatenate(
+            [np.arange(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i]) for i in ids]
+        )
 
     def reset(self) -> None:
         """Put the rover at its start on the ground, wheels just touching."""
@@ -143,7 +153,11 @@ class Simulation:
         ground_z = float(np.interp(x0, *arena.ground_polyline(self.scenario).T))
         q = self.data.qpos
         # The root frame is the chassis frame: put the middle wheels at x0.
-        q[self.root_qpos : self.root_qpos + 3] = [x0 - self.geometry.middle[0], 0.0, ground_z + 1e-3]
+        q[self.root_qpos : self.root_qpos + 3] = [
+            x0 - self.geometry.middle[0],
+            0.0,
+            ground_z + 1e-3,
+        ]
         mujoco.mj_forward(self.model, self.data)
         self._warnings = self.data.warning.number.copy()
 
@@ -185,7 +199,9 @@ class Simulation:
         counts = d.warning.number
         if (counts > self._warnings).any():
             t = d.time if t_start is None else t_start
-            kinds = ", ".join(mujoco.mjtWarning(i).name for i in np.flatnonzero(counts > self._warnings))
+            kinds = ", ".join(
+                mujoco.mjtWarning(i).name for i in np.flatnonzero(counts > self._warnings)
+            )
             raise SimulationError(f"simulation unstable at t = {t:.3f} s: MuJoCo warning {kinds}")
 
     @property

@@ -241,7 +241,9 @@ class WheelCentrePath:
         for px, pz in self.ground:
             dx = x - px
             inside = np.abs(dx) <= r
-            best = np.where(inside, np.maximum(best, pz + np.sqrt(np.maximum(r * r - dx * dx, 0))), best)
+            best = np.where(
+                inside, np.maximum(best, pz + np.sqrt(np.maximum(r * r - dx * dx, 0))), best
+            )
         for (ax, az), (bx, bz) in zip(self._seg_a, self._seg_b):
             inside = (x >= ax) & (x <= bx)
             z = az + (bz - az) * (x - ax) / (bx - ax)
@@ -278,13 +280,16 @@ class WheelCentrePath:
         shape = points.shape[:-1]
         return best_d.reshape(shape), best_t.reshape(shape + (2,)), best_s.reshape(shape)
 
-
     def project(self, points: np.ndarray) -> np.ndarray:
         """The points of the path nearest to ``points`` (..., 2)."""
         _, _, s = self.nearest(points)
         return np.stack(
-            [np.interp(s, self.arclength, self.points[:, 0]),
-             np.interp(s, self.arclength, self.points[:, 1])], axis=-1)
+            [
+                np.interp(s, self.arclength, self.points[:, 0]),
+                np.interp(s, self.arclength, self.points[:, 1]),
+            ],
+            axis=-1,
+        )
 
 
 def _densify(pts: np.ndarray, spacing: float) -> np.ndarray:

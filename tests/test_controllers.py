@@ -26,8 +26,10 @@ def test_controller_completes_scenario_without_warnings(name, controller):
 
 @pytest.fixture(scope="module")
 def carpet():
-    return {c: run(scenario.load("step_carpet", [f"controller.type={c}"])).summary
-            for c in ("fixed", "smac", "oracle")}
+    return {
+        c: run(scenario.load("step_carpet", [f"controller.type={c}"])).summary
+        for c in ("fixed", "smac", "oracle")
+    }
 
 
 def test_every_controller_crosses_the_carpet_step(carpet):
@@ -42,9 +44,22 @@ def test_compare_command_writes_table_and_figures(tmp_path):
     exe = str(Path(sys.executable).with_name("rover-sim"))
     out = tmp_path / "cmp"
     p = subprocess.run(
-        [exe, "compare", "step_carpet", "--set", "duration=9", "--seeds", "2", "--jobs", "2",
-         "--out", str(out)],
-        capture_output=True, text=True, timeout=600,
+        [
+            exe,
+            "compare",
+            "step_carpet",
+            "--set",
+            "duration=9",
+            "--seeds",
+            "2",
+            "--jobs",
+            "2",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert p.returncode == 0, p.stderr
     table = (out / "comparison.md").read_text()
@@ -55,14 +70,21 @@ def test_compare_command_writes_table_and_figures(tmp_path):
     assert rows[0].startswith("kind,scenario,controller,metric")
     assert any(r.startswith("diff_vs_baseline,step_carpet,smac,slip_distance") for r in rows)
     figures = {p.name for p in (out / "figures" / "step_carpet").glob("*.png")}
-    assert {"fig5_profile.png", "fig6_front_wheel.png", "fig7_wheel_speeds.png",
-            "slip_velocity.png"} <= figures
+    assert {
+        "fig5_profile.png",
+        "fig6_front_wheel.png",
+        "fig7_wheel_speeds.png",
+        "slip_velocity.png",
+    } <= figures
     summaries = json.loads((out / "summaries.json").read_text())
     assert len(summaries) == 6 and {s["seed"] for s in summaries} == {0, 1}
 
 
 def test_compare_rejects_unknown_controller(tmp_path):
     exe = str(Path(sys.executable).with_name("rover-sim"))
-    p = subprocess.run([exe, "compare", "step_carpet", "--controllers", "fixed,pid",
-                        "--out", str(tmp_path)], capture_output=True, text=True)
+    p = subprocess.run(
+        [exe, "compare", "step_carpet", "--controllers", "fixed,pid", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "unknown ['pid']" in p.stderr and "Traceback" not in p.stderr

@@ -54,7 +54,9 @@ def test_every_element_that_tests_or_tools_use_has_a_name(rover):
 
 
 def test_wheels_collide_only_with_ground(rover):
-    wheel_geoms = [g for g in range(rover.ngeom) if rover.geom_contype[g] or rover.geom_conaffinity[g]]
+    wheel_geoms = [
+        g for g in range(rover.ngeom) if rover.geom_contype[g] or rover.geom_conaffinity[g]
+    ]
     for a in wheel_geoms:
         for b in wheel_geoms:
             collide = (rover.geom_contype[a] & rover.geom_conaffinity[b]) or (

@@ -18,8 +18,14 @@ def result():
 def test_log_has_spec_keys_and_shapes(result):
     log, n = result.log, 150
     shapes = {
-        "t": (n,), "wheel_center_true": (n, 6, 2), "wheel_speed_cmd": (n, 6), "wheel_speed": (n, 6),
-        "slip_velocity": (n, 6), "torque": (n, 6), "meas_pitch": (n,), "meas_bogie": (n, 3),
+        "t": (n,),
+        "wheel_center_true": (n, 6, 2),
+        "wheel_speed_cmd": (n, 6),
+        "wheel_speed": (n, 6),
+        "slip_velocity": (n, 6),
+        "torque": (n, 6),
+        "meas_pitch": (n,),
+        "meas_bogie": (n, 3),
         "meas_wheel_angle": (n, 6),
     }
     for key, shape in shapes.items():
@@ -30,9 +36,20 @@ def test_log_has_spec_keys_and_shapes(result):
 
 def test_summary_has_spec_keys(result):
     keys = {
-        "scenario", "controller", "seed", "sim_time_s", "wall_time_s", "success",
-        "traverse_time_s", "slip_mean_abs_mps", "slip_distance_m", "energy_J",
-        "max_abs_pitch_rad", "profile_rmse_m", "loc_rmse_m", "tracking_rmse_m",
+        "scenario",
+        "controller",
+        "seed",
+        "sim_time_s",
+        "wall_time_s",
+        "success",
+        "traverse_time_s",
+        "slip_mean_abs_mps",
+        "slip_distance_m",
+        "energy_J",
+        "max_abs_pitch_rad",
+        "profile_rmse_m",
+        "loc_rmse_m",
+        "tracking_rmse_m",
     }
     assert keys <= set(result.summary)
     assert result.summary["sim_time_s"] == pytest.approx(3.0)

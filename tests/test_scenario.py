@@ -10,7 +10,12 @@ from rover_sim.scenario import ScenarioError
 
 SHIPPED = sorted(scenario.SCENARIO_DIR.glob("*.toml"))
 PAPER_RUNS = {
-    "step_carpet", "hill_wood", "smooth_step_wood", "step_sand", "hill_sand", "stones_sand",
+    "step_carpet",
+    "hill_wood",
+    "smooth_step_wood",
+    "step_sand",
+    "hill_sand",
+    "stones_sand",
     "step_slack_sand",
 }
 
@@ -44,9 +49,18 @@ def test_resolved_scenario_round_trips(path, tmp_path):
 @pytest.mark.parametrize(
     ("text", "fragment"),
     [
-        ("[terrain]\ntype = 'volcano'", "terrain.type: unknown terrain 'volcano'; allowed: flat, step"),
-        ("[terrain]\ntype = 'step'\nheigth = 0.1", "terrain.heigth: unknown key; allowed: x, height"),
-        ("[terrain]\ntype = 'step'\nheight = 'tall'", "terrain.height: expected a number, got 'tall'"),
+        (
+            "[terrain]\ntype = 'volcano'",
+            "terrain.type: unknown terrain 'volcano'; allowed: flat, step",
+        ),
+        (
+            "[terrain]\ntype = 'step'\nheigth = 0.1",
+            "terrain.heigth: unknown key; allowed: x, height",
+        ),
+        (
+            "[terrain]\ntype = 'step'\nheight = 'tall'",
+            "terrain.height: expected a number, got 'tall'",
+        ),
         ("[terrain]\ntype = 'step'\nheight = -0.1", "terrain.height: expected a value in [0, 0.2]"),
         ("[ground]\nmaterial = 'ice'", "ground.material: expected one of 'carpet', 'wood'"),
         ("duration = -1.0", "duration: expected a value in"),

@@ -29,15 +29,19 @@ def drive(path, distance=1.1):
     s0 = float(np.interp(0.0, px, s_cum))
     ctrl = SmacController(GEOM, V, 1.0 / RATE)
     angle, beta, prev = np.zeros(6), 0.0, None
-    xs, cmds, wheels = [], [], []
+    cmds, wheels = [], []
     for i in range(int(distance / V * RATE)):
-        pl = place_on_path(GEOM, path, float(np.interp(s0 + V * i / RATE, s_cum, px)), beta_hint=beta)
+        pl = place_on_path(
+            GEOM, path, float(np.interp(s0 + V * i / RATE, s_cum, px)), beta_hint=beta
+        )
         beta = pl.beta
         cur = np.array([pl.front, pl.middle, pl.back])
         if prev is not None:
             angle += np.tile(np.hypot(*(cur - prev).T), 2) / R
         prev = cur
-        meas = Measurement(i / RATE, pl.beta, np.array([pl.phi, pl.phi, 0.0]), angle.copy(), np.zeros(6))
+        meas = Measurement(
+            i / RATE, pl.beta, np.array([pl.phi, pl.phi, 0.0]), angle.copy(), np.zeros(6)
+        )
         cmds.append(ctrl.command(meas))
         wheels.append(cur)
     wheels = np.array(wheels)
@@ -61,9 +65,7 @@ def test_commands_match_no_slip_speeds_on_flat_ground(ramp_run):
 
 def test_commands_match_no_slip_speeds_on_slopes_of_the_known_profile(ramp_run):
     x, cmd, ideal = ramp_run
-    near_kink = np.any(
-        [(np.abs(x - k) < 0.03) for k in RAMP], axis=0
-    ).any(axis=1)
+    near_kink = np.any([(np.abs(x - k) < 0.03) for k in RAMP], axis=0).any(axis=1)
     sloped = (x[:, 0] > RAMP[0] + 0.03) & ~near_kink  # the front wheel is on the ramp
     assert sloped.sum() > 300
     # While the front climbs and the others are still on the flat, their speeds differ.

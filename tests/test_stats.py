@@ -16,9 +16,7 @@ def test_mean_ci_matches_textbook_value():
 
 def test_ci_covers_true_mean_at_the_nominal_rate():
     rng = np.random.default_rng(0)
-    hits = sum(
-        (e := mean_ci(rng.normal(1.0, 2.0, 10))).lo <= 1.0 <= e.hi for _ in range(4000)
-    )
+    hits = sum((e := mean_ci(rng.normal(1.0, 2.0, 10))).lo <= 1.0 <= e.hi for _ in range(4000))
     assert hits / 4000 == pytest.approx(0.95, abs=0.01)
 
 

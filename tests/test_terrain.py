@@ -32,7 +32,11 @@ def test_sharp_step_path_equals_analytic():
 @pytest.mark.parametrize("kind", sorted(TERRAINS))
 def test_path_keeps_distance_r_from_ground(kind):
     cls = TERRAINS[kind]
-    terrain = cls(points=((0.0, 0.0), (0.5, 0.0), (0.5, 0.04), (0.8, 0.1), (1.2, 0.02))) if kind == "profile" else cls(x=0.5)
+    terrain = (
+        cls(points=((0.0, 0.0), (0.5, 0.0), (0.5, 0.04), (0.8, 0.1), (1.2, 0.02)))
+        if kind == "profile"
+        else cls(x=0.5)
+    )
     ground = terrain.polyline(-0.5, 2.0, seed=3)
     path = WheelCentrePath(ground, R)
     # Every path point is at distance >= r from every ground point, and == r from one.
