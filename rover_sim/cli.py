@@ -42,7 +42,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.video or args.track:
         from rover_sim import metrics, video
 
-        optical = video.render_and_track(scn, result.log, out, video=args.video, progress=True)
+        optical = video.render_and_track(
+            result.scenario, result.log, out, video=args.video, progress=True
+        )
         result.log |= optical["log"]
         result.summary |= optical["summary"]
         if "profile_z" in result.log:

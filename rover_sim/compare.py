@@ -88,7 +88,7 @@ def _run_job(job: Job) -> dict:
     if job.video:
         from rover_sim import video
 
-        optical = video.render_and_track(scn, result.log, out, video=True)
+        optical = video.render_and_track(result.scenario, result.log, out, video=True)
         result.log |= optical["log"]
         result.summary |= optical["summary"]
     if job.keep_log:

@@ -1,21 +1,24 @@
 """Run every shipped scenario once and print a Markdown table of its summary figures.
 
-    python scripts/scenario_table.py [--controller fixed] [--seed 0] [SCENARIO ...]
+    python scripts/scenario_table.py [--controller fixed] [--seed 0] [--track] [SCENARIO ...]
 
-Columns that a run did not compute (estimator, tracking) are shown as "–". Sinkage is how
-far the middle wheels sit below the true wheel-centre path on the flat start (t = 1-3 s).
+Columns that a run did not compute are shown as "–". Sinkage is how far the middle wheels
+sit below the true wheel-centre path on the flat start (t = 1-3 s). ``--track`` renders
+the side camera at its default resolution and adds the optical tracking error against the
+simulator's truth and the paper-style profile error against the tracked path.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from rover_sim import scenario  # noqa: E402
+from rover_sim import metrics, scenario, video  # noqa: E402
 from rover_sim.runner import run  # noqa: E402
 
 COLUMNS = [
@@ -28,6 +31,12 @@ COLUMNS = [
     ("profile_rmse_m", "profile RMSE (mm)", "{:.1f}", 1000.0),
     ("loc_rmse_m", "loc RMSE (mm)", "{:.1f}", 1000.0),
     ("real_time_factor", "real-time factor", "{:.0f}"),
+]
+TRACK_COLUMNS = [
+    ("tracking_rmse_m", "tracking RMS (mm)", "{:.2f}", 1000.0),
+    ("tracking_max_m", "tracking max (mm)", "{:.2f}", 1000.0),
+    ("tracking_missing", "missing wheel-frames", "{}"),
+    ("profile_rmse_tracked_m", "profile RMSE vs tracked (mm)", "{:.1f}", 1000.0),
 ]
 
 
@@ -45,16 +54,25 @@ def main() -> None:
     parser.add_argument("scenarios", nargs="*")
     parser.add_argument("--controller", default=None)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--track", action="store_true", help="add the optical tracking figures")
     args = parser.parse_args()
+    columns = COLUMNS + (TRACK_COLUMNS if args.track else [])
     names = args.scenarios or sorted(p.stem for p in scenario.SCENARIO_DIR.glob("*.toml"))
-    header = ["scenario", *(c[1] for c in COLUMNS), "sinkage (mm)"]
+    header = ["scenario", *(c[1] for c in columns), "sinkage (mm)"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for name in names:
         overrides = [f"controller.type={args.controller}"] if args.controller else []
-        result = run(scenario.load(name, overrides), seed=args.seed)
+        scn = scenario.load(name, overrides)
+        result = run(scn, seed=args.seed)
+        if args.track:
+            with tempfile.TemporaryDirectory() as tmp:
+                optical = video.render_and_track(result.scenario, result.log, tmp, video=False)
+            result.log |= optical["log"]
+            result.summary |= optical["summary"]
+            result.summary["profile_rmse_tracked_m"] = metrics.tracked_profile_rmse(result.log)
         cells = [name]
-        for key, _, fmt, *scale in COLUMNS:
+        for key, _, fmt, *scale in columns:
             value = result.summary.get(key)
             if value is None:
                 cells.append("–")
