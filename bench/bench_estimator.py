@@ -51,6 +51,13 @@ def main() -> None:
     cells = round(base.window_factor * GEOM.length / base.resolution)
     print(f"window {cells} cells: median update (both sides) {t_win:.1f} us")
     print(f"full 10 m track grid: {t_full:.1f} us  -> window is {t_full / t_win:.1f}x faster")
+    n_win, n_full = SmacEstimator(GEOM, base).beliefs[0].values.size, round(10.0 / base.resolution)
+    per_cell = (t_full - t_win) / (n_full - n_win)
+    fixed = t_win - per_cell * n_win
+    print(
+        f"(two-point fit: {fixed:.1f} us fixed + {1e3 * per_cell:.1f} ns/cell; "
+        f"ratio bound with no fixed cost {n_full / n_win:.1f}x)"
+    )
 
 
 if __name__ == "__main__":

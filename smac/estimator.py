@@ -21,10 +21,10 @@ from typing import NamedTuple
 import numpy as np
 
 from smac.geometry import RoverGeometry
-from smac.kinematics import back_relative, front_relative
-from smac.localization import GridBelief, likelihood, log_likelihood
+from smac.kinematics import back_relative, front_relative, side_sign
+from smac.localization import BeliefBatch, cell_log_likelihood
 from smac.measurement import SIDES, Measurement
-from smac.profile import TerrainProfile
+from smac.profile import SENTINEL, TerrainProfile
 
 
 def _p(default: float, doc: str, lo: float | None = None, hi: float | None = None):
@@ -126,6 +126,10 @@ class Estimate:
         return np.array([p for s in self.sides for p in (s.front, s.middle, s.back)])
 
 
+_COUNT_KEYS = ("encoder_missing", "front_skipped", "back_skipped", "fallbacks", "profile_skipped")
+_MISSING, _FRONT_SKIPPED, _BACK_SKIPPED, _FALLBACKS, _PROFILE_SKIPPED = range(5)
+
+
 class _SideState:
     def __init__(self) -> None:
         self.angle: float | None = None
@@ -134,21 +138,14 @@ class _SideState:
         self.last_d = 0.0
         self.angles = (0.0, 0.0, 0.0)
         self.mean = 0.0
-        self.counts = dict.fromkeys(
-            (
-                "encoder_missing",
-                "front_skipped",
-                "back_skipped",
-                "fallbacks",
-                "profile_skipped",
-            ),
-            0,
-        )
+        self.counts = [0] * len(_COUNT_KEYS)
 
 
 class SmacEstimator:
-    """Per-side SMAC estimator. Attributes: ``beliefs`` (left, right) :class:`GridBelief`
-    (``.grid``, ``.values``), ``profiles`` (left, right) :class:`TerrainProfile`."""
+    """Per-side SMAC estimator. Attributes: ``beliefs`` (left, right) views with the
+    :class:`GridBelief` read interface (``.grid``, ``.values``) of one batched
+    :class:`BeliefBatch` (both sides are updated by the same numpy calls),
+    ``profiles`` (left, right) :class:`TerrainProfile`."""
 
     def __init__(
         self,
@@ -164,9 +161,8 @@ class SmacEstimator:
         fdx, _ = front_relative(geom, 0.0, 0.0)
         bdx, _ = back_relative(geom, 0.0, 0.0, 0.0, "left")
         origin = x0_middle + float(bdx) - p.profile_margin
-        self.beliefs = tuple(
-            GridBelief(x0_middle, p.init_sigma, cells, p.resolution) for _ in SIDES
-        )
+        self._batch = BeliefBatch(x0_middle, p.init_sigma, cells, p.resolution, len(SIDES))
+        self.beliefs = self._batch.rows
         self.profiles = tuple(
             TerrainProfile(
                 origin,
@@ -182,19 +178,176 @@ class SmacEstimator:
         for st in self._state:
             st.mean = float(x0_middle)
         self._t: float | None = None
+        # constants of smac.kinematics.front_relative / back_relative (same arithmetic)
+        px, pz = geom.pivot
+        self._kin = (
+            geom.alpha0,
+            geom.l_front,
+            px,
+            pz,
+            geom.middle[0] - px,
+            geom.middle[1] - pz,
+            geom.rear_pivot[0],
+            geom.rear_pivot[1],
+            geom.back_dy,
+            geom.back_dz,
+        )
+        self._signs = tuple(side_sign(s) for s in SIDES)
+        self._wz = np.zeros((len(SIDES), 2))
+        self._coef = np.zeros((len(SIDES), 2))
+        self._cf = -0.5 / p.sigma_front**2
+        self._cb = -0.5 / p.sigma_back**2
+        self._recenter_tol = p.recenter_fraction * self.beliefs[0].width
+
+    def _front(self, beta: float, phi: float) -> tuple[float, float]:
+        a0, lf = self._kin[0], self._kin[1]
+        a = beta + phi + a0
+        return lf * math.cos(a), lf * math.sin(a)
+
+    def _back(self, beta: float, phi: float, theta: float, s: float) -> tuple[float, float]:
+        _, _, px, pz, mx0, mz0, bx, rz, bdy, bdz = self._kin
+        c, si = math.cos(phi), math.sin(phi)
+        mx = px + c * mx0 - si * mz0
+        mz = pz + si * mx0 + c * mz0
+        bz = rz + s * bdy * math.sin(theta) + bdz * math.cos(theta)
+        ux, uz = bx - mx, bz - mz
+        cb, sb = math.cos(beta), math.sin(beta)
+        return cb * ux - sb * uz, sb * ux + cb * uz
 
     def update(self, meas: Measurement) -> Estimate:
         """Run motion update, sensor update and profiling for both sides."""
-        dt = 0.0 if self._t is None else float(meas.t) - self._t
-        sides = tuple(self._update_side(k, meas, dt) for k in range(2))
-        self._t = float(meas.t)
-        return Estimate(float(meas.t), sides, self.counters)
+        p, bat, profs, states = self.params, self._batch, self.profiles, self._state
+        t = float(meas.t)
+        first = self._t is None
+        dt = 0.0 if first else t - self._t
+        angles = meas.wheel_angle
+        r = self.geom.wheel_radius
+        encs = (float(angles[1]), float(angles[4]))
+        ok_enc = [math.isfinite(e) for e in encs]
+        if not first:  # 1. motion update (both sides in one call)
+            ds, sigmas = [], []
+            for k, st in enumerate(states):
+                enc = encs[k]
+                d = math.nan
+                if st.angle is not None:
+                    d = r * (enc - st.angle) - st.pending
+                good = abs(d) <= p.max_step * (1 + st.missing)
+                ok_enc[k] = good
+                if good:
+                    st.angle, st.pending, st.missing, st.last_d = enc, 0.0, 0, d
+                    sigma = math.sqrt(p.sigma_motion_min**2 + p.sigma_motion**2 * abs(d))
+                else:
+                    st.counts[_MISSING] += 1
+                    d = r * float(meas.wheel_rate[3 * k + 1]) * dt
+                    if not abs(d) <= p.max_step:
+                        d = st.last_d
+                    st.pending += d
+                    st.missing += 1
+                    sigma = p.sigma_encoder_missing
+                slope = profs[k].slope(st.mean)
+                ds.append(d / math.sqrt(1.0 + slope * slope))
+                sigmas.append(sigma)
+            bat.predict(ds, sigmas, p.p_slip, p.slip_edge)
+        for k, st in enumerate(states):
+            if st.angle is None and math.isfinite(encs[k]):
+                st.angle, st.pending, st.missing = encs[k], 0.0, 0
+
+        beta, theta = float(meas.pitch), float(meas.bogie[2])
+        bog = meas.bogie
+        terms = []
+        for k, st in enumerate(states):  # 2. sensor geometry per side
+            phi = float(bog[k])
+            front_term = math.isfinite(beta) and math.isfinite(phi)
+            back_term = front_term and math.isfinite(theta)
+            front = back = None
+            if front_term:
+                front = self._front(beta, phi)
+                st.angles = (beta, phi, theta if back_term else st.angles[2])
+            else:
+                st.counts[_FRONT_SKIPPED] += 1
+            if back_term:
+                back = self._back(beta, phi, theta, self._signs[k])
+            else:
+                st.counts[_BACK_SKIPPED] += 1
+            terms.append((front_term, back_term, front, back))
+        active = [k for k in range(len(states)) if terms[k][0]]
+        fallbacks = [False] * len(states)
+        self._moments = None
+        if active:  # 3. sensor update (both sides in one pass)
+            self._sensor_update(terms, active, fallbacks)
+
+        moments = self._moments or bat.moments()
+        self._moments = None
+        sides = []
+        tol, half = self._recenter_tol, bat._half * bat.dx
+        for k, st in enumerate(states):  # 4. recentring and 5. profiling
+            prof = profs[k]
+            front_term, back_term, front, back = terms[k]
+            mean, std = moments[k]
+            if abs(mean - (bat.origins[k] + half)) > tol and bat.recenter(k, mean, tol):
+                mean, std = bat.moments()[k]
+            st.mean = mean
+            if mean < prof.x_last + 0.5 * SENTINEL:
+                zm = prof.query_fast(mean).item()
+            else:
+                zm = float(prof.query(mean))
+            b, f, th = st.angles
+            fdx, fdz = front if front_term else self._front(b, f)
+            bdx, bdz = back if back_term else self._back(b, f, th, self._signs[k])
+            if front_term:
+                prof.add(mean + fdx, zm + fdz)
+            else:
+                st.counts[_PROFILE_SKIPPED] += 1
+            sides.append(
+                SideEstimate(
+                    mean,
+                    std,
+                    (mean + fdx, zm + fdz),
+                    (mean, zm),
+                    (mean + bdx, zm + bdz),
+                    ok_enc[k],
+                    front_term,
+                    back_term,
+                    fallbacks[k],
+                )
+            )
+        self._t = t
+        return Estimate(t, tuple(sides), self.counters)
+
+    def _sensor_update(self, terms, active, fallbacks) -> None:
+        p, bat, profs, states = self.params, self._batch, self.profiles, self._state
+        offsets = []
+        wz, coef = self._wz, self._coef
+        fronts_until = []
+        for k, (front_term, back_term, front, back) in enumerate(terms):
+            f = front if front_term else (0.0, 0.0)
+            b = back if back_term else (0.0, 0.0)
+            offsets.append((f[0], b[0]))
+            wz[k, 0], wz[k, 1] = f[1], b[1]
+            coef[k, 0] = self._cf if front_term else 0.0
+            coef[k, 1] = self._cb if back_term else 0.0
+            fronts_until.append(profs[k].x_last - p.front_margin)
+        q = bat.query_points(offsets)
+        top_x = bat.edges.item(-1) + max(0.0, *(max(o) for o in offsets))
+        z = [
+            prof.query_fast(qk.ravel()).reshape(qk.shape)
+            if o + top_x < prof.x_last + 0.5 * SENTINEL
+            else prof.query(qk)
+            for prof, qk, o in zip(profs, q, bat.origins, strict=True)
+        ]
+        cut = [int(q[k, 1, 1:].searchsorted(u, "right")) for k, u in enumerate(fronts_until)]
+        ll = cell_log_likelihood(z, wz, coef, cut, bat._ll)
+        oks, self._moments = bat.sensor_update(ll, active)
+        for k, good in zip(active, oks, strict=True):
+            fallbacks[k] = not good
+            states[k].counts[_FALLBACKS] += not good
 
     @property
     def counters(self) -> dict[str, tuple[int, int]]:
         """Cumulative per-side (left, right) counts of skipped terms and fallbacks."""
-        out = {key: tuple(s.counts[key] for s in self._state) for key in self._state[0].counts}
-        out["profile_rejected"] = tuple(pr.rejected for pr in self.profiles)
+        a, b = self._state
+        out = dict(zip(_COUNT_KEYS, zip(a.counts, b.counts, strict=True), strict=True))
+        out["profile_rejected"] = (self.profiles[0].rejected, self.profiles[1].rejected)
         return out
 
     def profile_arrays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -204,82 +357,3 @@ class SmacEstimator:
         pr0 = self.profiles[0]
         x = pr0.origin + pr0.resolution * np.arange(n)
         return np.vstack([x, x]), np.vstack([pr.on_grid(n) for pr in self.profiles])
-
-    def _update_side(self, k: int, meas: Measurement, dt: float) -> SideEstimate:
-        p, g, st = self.params, self.geom, self._state[k]
-        bel, prof = self.beliefs[k], self.profiles[k]
-        side = SIDES[k]
-        enc = float(meas.wheel_angle[3 * k + 1])
-        encoder_ok = math.isfinite(enc)
-        if self._t is not None:
-            d = math.nan
-            if st.angle is not None:
-                d = g.wheel_radius * (enc - st.angle) - st.pending
-            encoder_ok = abs(d) <= p.max_step * (1 + st.missing)
-            if encoder_ok:
-                st.angle, st.pending, st.missing, st.last_d = enc, 0.0, 0, d
-                sigma = math.sqrt(p.sigma_motion_min**2 + p.sigma_motion**2 * abs(d))
-            else:
-                st.counts["encoder_missing"] += 1
-                d = g.wheel_radius * float(meas.wheel_rate[3 * k + 1]) * dt
-                if not abs(d) <= p.max_step:
-                    d = st.last_d
-                st.pending += d
-                st.missing += 1
-                sigma = p.sigma_encoder_missing
-            slope = prof.slope(st.mean)
-            bel.predict(d / math.sqrt(1.0 + slope * slope), sigma, p.p_slip, p.slip_edge)
-        if st.angle is None and math.isfinite(enc):
-            st.angle, st.pending, st.missing = enc, 0.0, 0
-
-        beta, phi, theta = float(meas.pitch), float(meas.bogie[k]), float(meas.bogie[2])
-        front_term = math.isfinite(beta) and math.isfinite(phi)
-        back_term = front_term and math.isfinite(theta)
-        front = back = None
-        if front_term:
-            front = tuple(map(float, front_relative(g, beta, phi)))
-            st.angles = (beta, phi, theta if back_term else st.angles[2])
-        else:
-            st.counts["front_skipped"] += 1
-        if back_term:
-            back = tuple(map(float, back_relative(g, beta, phi, theta, side)))
-        else:
-            st.counts["back_skipped"] += 1
-        fallback = False
-        if front is not None:
-            ll = log_likelihood(
-                bel.grid,
-                prof.query,
-                front,
-                back,
-                p.sigma_front,
-                p.sigma_back,
-                prof.x_last - p.front_margin,
-                bel.dx,
-            )
-            fallback = not bel.update(likelihood(ll))
-            st.counts["fallbacks"] += fallback
-
-        mean, std = bel.moments()
-        if bel.recenter(mean, p.recenter_fraction * bel.width):
-            mean, std = bel.moments()
-        st.mean = mean
-        zm = float(prof.query(mean))
-        b, f, th = st.angles
-        fdx, fdz = (float(v) for v in front_relative(g, b, f))
-        bdx, bdz = (float(v) for v in back_relative(g, b, f, th, side))
-        if front_term:
-            prof.add(mean + fdx, zm + fdz)
-        else:
-            st.counts["profile_skipped"] += 1
-        return SideEstimate(
-            mean,
-            std,
-            (mean + fdx, zm + fdz),
-            (mean, zm),
-            (mean + bdx, zm + bdz),
-            encoder_ok,
-            front_term,
-            back_term,
-            fallback,
-        )

@@ -89,6 +89,34 @@ def motion_kernel(
     return k, n0
 
 
+def motion_kernel5(
+    d: float, sigma: float, p_slip: float, dx: float, edge: float
+) -> list[float] | None:
+    """The usual case of :func:`motion_kernel` in plain floats: its 5-tap kernel (n0 =
+    -2) as a list, identical to it, or None if the kernel is not of that form."""
+    if not (sigma < 0.7 * dx and p_slip > 0.0):
+        return None
+    a = 0.5 * (sigma / dx) ** 2
+    mu = -0.5 * d
+    var = d * d / 12.0 + (math.pi * edge) ** 2 / 3.0
+    n = round(mu / dx)
+    u = mu / dx - n
+    s2 = var / (dx * dx)
+    ns = n - 1
+    if not (s2 + u * u <= 1.0 and -2 <= ns <= 0):
+        return None
+    b = 0.5 * (s2 + u * u)
+    k = [0.0] * 5
+    q = 1.0 - p_slip
+    k[1] += q * a
+    k[2] += q * (1.0 - 2.0 * a)
+    k[3] += q * a
+    k[ns + 2] += p_slip * (b - 0.5 * u)
+    k[ns + 3] += p_slip * (1.0 - 2.0 * b)
+    k[ns + 4] += p_slip * (b + 0.5 * u)
+    return k
+
+
 def predict(belief: np.ndarray, kernel: np.ndarray, n0: int) -> np.ndarray:
     """Motion update: ``out[i] = sum_k belief[i - n0 - k] * kernel[k]`` (mass moves by
     ``n0 + k`` cells with probability ``kernel[k]``); mass pushed past an edge is folded
@@ -236,4 +264,241 @@ class GridBelief:
         cells = round((mean - centre) / self.dx)
         self.values = shift(self.values, cells)
         self.origin += cells * self.dx
+        return cells
+
+
+class _LLWork:
+    """Scratch arrays of :func:`cell_log_likelihood` (never returned), flat so that every
+    op is on contiguous memory; the views are made once."""
+
+    def __init__(self, r: int, m: int) -> None:
+        n = 2 * r * m
+        self.gap = np.empty((r, 2, m))
+        self.gap_rows = tuple(self.gap)
+        self.flat = self.gap.reshape(-1)
+        self.flat_lo, self.flat_hi = self.flat[:-1], self.flat[1:]
+        self.sq = np.empty(n)
+        self.sq_lo, self.sq_hi = self.sq[:-1], self.sq[1:]
+        prod = np.empty(n)
+        self.lohi = prod[:-1]
+        self.cells = prod.reshape(r, 2, m)[:, :, : m - 1]
+        self.e2 = np.empty(n - 1)
+        self.zeros = np.zeros(n - 1)
+
+
+_LL_WORK: dict[tuple[int, int], _LLWork] = {}
+
+
+def cell_log_likelihood(
+    z: np.ndarray, wz: np.ndarray, coef: np.ndarray, front_cells, out: np.ndarray | None = None
+) -> np.ndarray:
+    """Batched cell-edge form of :func:`log_likelihood` for R rows (sides) at once.
+
+    ``z`` (R, 3, n+1) (or R arrays (3, n+1)): profile heights at the n+1 cell edges of
+    the middle wheel, and at
+    the same edges shifted by the front and by the back wheel offset; ``wz`` (R, 2): the
+    measured dz of the front and back wheel centres; ``coef`` (R, 2): ``-0.5 / sigma**2``
+    of the front and back term (0 skips a term); ``front_cells`` (R,): the front term
+    counts only in the first that many cells. Returns the (R, n) log-likelihood.
+
+    The smallest squared gap within a cell is min(lo^2, hi^2) if lo and hi have the same
+    sign, else 0; since min(lo^2, hi^2) <= lo*hi in the first case it is
+    ``minimum(min(lo^2, hi^2), maximum(lo*hi, 0))``.
+    """
+    if isinstance(z, np.ndarray):
+        r, _, m = z.shape
+    else:
+        r, m = len(z), z[0].shape[1]
+    w = _LL_WORK.get((r, m))
+    if w is None:
+        w = _LL_WORK[(r, m)] = _LLWork(r, m)
+    if isinstance(z, np.ndarray):
+        np.subtract(z[:, 1:], z[:, :1], out=w.gap)
+    else:
+        for zk, gk in zip(z, w.gap_rows, strict=True):
+            np.subtract(zk[1:], zk[:1], out=gk)
+    np.subtract(w.gap, wz if wz.ndim == 3 else wz[:, :, None], out=w.gap)
+    np.multiply(w.flat, w.flat, out=w.sq)
+    np.multiply(w.flat_lo, w.flat_hi, out=w.lohi)  # lo*hi (junk across row ends)
+    np.maximum(w.lohi, w.zeros, out=w.lohi)
+    np.minimum(w.sq_lo, w.sq_hi, out=w.e2)
+    np.minimum(w.e2, w.lohi, out=w.lohi)
+    cells = w.cells
+    for k in range(r):
+        c = int(front_cells[k])
+        if c < m - 1:
+            cells[k, 0, max(c, 0) :] = 0.0
+    if out is None:
+        out = np.empty((r, 1, m - 1))
+    np.matmul(coef[:, None, :], cells, out=out)
+    return out[:, 0, :]
+
+
+class BeliefRow:
+    """Row ``k`` of a :class:`BeliefBatch`, with the :class:`GridBelief` read interface
+    (``grid``, ``values``, ``dx``, ``origin``, ``width``, ``moments``)."""
+
+    def __init__(self, batch: BeliefBatch, k: int) -> None:
+        self._batch, self._k = batch, k
+        self.dx = batch.dx
+
+    @property
+    def origin(self) -> float:
+        return self._batch.origins[self._k]
+
+    @property
+    def values(self) -> np.ndarray:
+        """Probability masses (view of the batch row), sum 1."""
+        return self._batch.values[self._k]
+
+    @property
+    def grid(self) -> np.ndarray:
+        """Cell centres x, m."""
+        return self.origin + self.dx * self._batch.arange
+
+    @property
+    def width(self) -> float:
+        return self._batch.cells * self.dx
+
+    def moments(self) -> tuple[float, float]:
+        """(mean, std) of x, m."""
+        return self._batch.moments()[self._k]
+
+
+class BeliefBatch:
+    """R :class:`GridBelief` windows of the same size and cell, held as one (R, cells)
+    array so that the motion and sensor updates of all rows are single numpy calls.
+    Same maths as :class:`GridBelief`; ``rows[k]`` is a light read-only view of row k."""
+
+    def __init__(self, x0: float, sigma0: float, cells: int, dx: float, rows: int = 2) -> None:
+        g = GridBelief(x0, sigma0, cells, dx)
+        self.dx, self.cells, self.n_rows = g.dx, cells, rows
+        self.origins = [g.origin] * rows
+        self.arange = g._arange
+        self._bufs = [np.zeros((rows, cells + 4)) for _ in range(2)]
+        self._vals = [b[:, 2 : cells + 2] for b in self._bufs]
+        self._wins = [
+            np.lib.stride_tricks.sliding_window_view(b, cells, axis=1) for b in self._bufs
+        ]
+        self._outs = [b[:, None, 2 : cells + 2] for b in self._bufs]
+        self._cur = 0
+        self._vals[0][:] = g.values
+        u = self.arange - 0.5 * (cells - 1)
+        self._u = np.ascontiguousarray(np.stack([np.ones(cells), u, u * u], axis=1))
+        self._m = np.empty((rows, 3))
+        self._half = 0.5 * (cells - 1)
+        self._kern = np.zeros((rows, 1, 5))
+        self.edges = dx * (np.arange(cells + 1) - 0.5)  # cell edges relative to origin
+        self._q = np.empty((rows, 3, cells + 1))
+        self._qoff = np.zeros((rows, 3, 1))
+        self._tmp = np.empty((rows, cells))
+        self._ll = np.empty((rows, 1, cells))
+        self.rows = tuple(BeliefRow(self, k) for k in range(rows))
+
+    @property
+    def values(self) -> np.ndarray:
+        """(R, cells) probability masses (a view; rows sum to 1)."""
+        return self._vals[self._cur]
+
+    def moments(self) -> list[tuple[float, float]]:
+        """Per row (mean, std) of x, m."""
+        return self._moments(np.matmul(self.values, self._u, out=self._m).tolist())
+
+    def _moments(self, sums) -> list[tuple[float, float]]:
+        # per row (sum p, sum p*u, sum p*u^2), u = cell index - centre
+        out = []
+        for k, (m0, m1, m2) in enumerate(sums):
+            m1 /= m0
+            var = max(m2 / m0 - m1 * m1, 0.0)
+            out.append((self.origins[k] + self.dx * (self._half + m1), self.dx * math.sqrt(var)))
+        return out
+
+    def sensor_update(self, log_lik: np.ndarray, rows) -> tuple[list[bool], list]:
+        """:meth:`update` with ``likelihood(log_lik)`` (``log_lik`` (R, cells), <= 0 or
+        NaN) of the given rows, then :meth:`moments`. Returns (per listed row False if
+        it fell back to the prior, per row (mean, std)).
+
+        ``exp(log_lik)`` is used without subtracting the row maximum (the normalization
+        cancels it) when the posterior mass stays above 1e-100, so no cell that matters
+        can underflow; otherwise the row is redone exactly as :func:`likelihood` and
+        :func:`update` do."""
+        vals = self.values
+        post = np.exp(log_lik, out=self._tmp)
+        np.multiply(post, vals, out=post)
+        m = np.matmul(post, self._u, out=self._m)
+        sums = m.tolist()
+        fast = [sums[r][0] > 1e-100 and math.isfinite(sums[r][0]) for r in rows]
+        if len(rows) == self.n_rows and all(fast):
+            np.divide(post, m[:, :1], out=vals)
+            return fast, self._moments(sums)
+        ok = []
+        for r, f in zip(rows, fast, strict=True):
+            if f:
+                np.divide(post[r], sums[r][0], out=vals[r])
+                ok.append(True)
+            else:
+                new, good = update(vals[r], likelihood(log_lik[r]))
+                vals[r] = new
+                ok.append(good)
+        return ok, self.moments()
+
+    def predict(self, ds, sigmas, p_slip: float, edge: float) -> None:
+        """Motion update of every row by its nominal x displacement ``ds[k]`` (m)."""
+        dx, w = self.dx, self.cells
+        ks = [motion_kernel5(d, s, p_slip, dx, edge) for d, s in zip(ds, sigmas, strict=True)]
+        old, new = self._cur, 1 - self._cur
+        src, dst = self._bufs[old], self._bufs[new]
+        if None not in ks:  # the usual case: one matmul over a sliding window
+            kern, folds = self._kern, []
+            for r, (k0, k1, k2, k3, k4) in enumerate(ks):
+                kern[r, 0] = (k4, k3, k2, k1, k0)
+                b0, b1 = src.item(r, 2), src.item(r, 3)
+                c0, c1 = src.item(r, w), src.item(r, w + 1)
+                folds.append((b0 * (k0 + k1) + b1 * k0, c1 * (k3 + k4) + c0 * k4))
+            np.matmul(kern, self._wins[old], out=self._outs[new])
+            for r, (lo, hi) in enumerate(folds):
+                dst[r, 2] += lo
+                dst[r, w + 1] += hi
+        else:
+            vals = self._vals[old]
+            for r, (d, s) in enumerate(zip(ds, sigmas, strict=True)):
+                k, n0 = motion_kernel(d, s, p_slip, dx, edge)
+                dst[r, 2 : w + 2] = predict(vals[r], k, n0)
+        for r, d in enumerate(ds):
+            self.origins[r] += d
+        self._cur = new
+
+    def query_points(self, offsets) -> np.ndarray:
+        """(R, 3, cells+1) x of the cell edges, plus each row's (0, front dx, back dx)."""
+        qo = self._qoff
+        for r, (f, b) in enumerate(offsets):
+            o = self.origins[r]
+            qo[r, 0, 0], qo[r, 1, 0], qo[r, 2, 0] = o, o + f, o + b
+        return np.add(self.edges, qo, out=self._q)
+
+    def update(self, lik: np.ndarray, rows) -> list[bool]:
+        """Sensor update of the given rows with the (R, cells) likelihood (rows not
+        listed are left alone); per listed row, False if it fell back to the prior."""
+        vals = self.values
+        post = np.multiply(vals, lik, out=self._tmp)
+        sums = post.sum(axis=1, keepdims=True)
+        s = sums.ravel().tolist()
+        ok = [s[r] > 1e-300 and math.isfinite(s[r]) for r in rows]
+        if len(ok) == self.n_rows and all(ok):
+            np.divide(post, sums, out=vals)
+        else:
+            for r, good in zip(rows, ok, strict=True):
+                if good:
+                    np.divide(post[r], s[r], out=vals[r])
+        return ok
+
+    def recenter(self, k: int, mean: float, tolerance: float) -> int:
+        """:meth:`GridBelief.recenter` of row ``k``."""
+        centre = self.origins[k] + self._half * self.dx
+        if abs(mean - centre) <= tolerance:
+            return 0
+        cells = round((mean - centre) / self.dx)
+        vals = self.values
+        vals[k] = shift(vals[k], cells)
+        self.origins[k] += cells * self.dx
         return cells

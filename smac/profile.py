@@ -31,6 +31,9 @@ try:  # the compiled kernel of np.interp, without its argument checks (hot path)
 except ImportError:  # pragma: no cover
     _interp = np.interp
 
+#: x distance of the extrapolation sentinel vertex past the last vertex, m
+SENTINEL = 1000.0
+
 
 class TerrainProfile:
     """Wheel-centre path of one side, growing forward from a flat start."""
@@ -61,8 +64,11 @@ class TerrainProfile:
         self._z[:n] = z0
         self._n = n
         self._slope = 0.0
-        self._raw = (self._x[n - 1], z0)
+        self._raw = (self._x[n - 1].item(), z0)
         self.rejected = 0
+        self._pair = np.empty(2)
+        self._views_n = -1
+        self._update_slope()
 
     @property
     def grid_size(self) -> int:
@@ -82,7 +88,7 @@ class TerrainProfile:
     @property
     def x_last(self) -> float:
         """x of the last known vertex, m."""
-        return float(self._x[self._n - 1])
+        return self._last[0]
 
     def add(self, x: float, z: float) -> bool:
         """Add one measured wheel-centre point; returns False (and counts it in
@@ -91,7 +97,7 @@ class TerrainProfile:
             self.rejected += 1
             return False
         n, res = self._n, self.resolution
-        xl, zl = self._x[n - 1], self._z[n - 1]
+        xl, zl = self._last
         if x < xl - 0.5 * res:
             i = int(np.searchsorted(self._x[:n], x))
             i = i - 1 if i > 0 and x - self._x[i - 1] < self._x[i] - x else i
@@ -99,11 +105,14 @@ class TerrainProfile:
             self._z[i] = z if c == 0 else self._z[i] + (z - self._z[i]) / (c + 1)
             self._count[i] = c + 1
         elif math.hypot(x - xl, z - zl) < res:
-            c = self._count[n - 1]
+            c = self._count.item(n - 1)
+            prev = self._x.item(n - 2) if n >= 2 else None
             if c == 0:
-                self._x[n - 1], self._z[n - 1] = max(x, self._x[max(n - 2, 0)]), z
+                xp = prev if prev is not None else self._x.item(0)
+                self._x[n - 1], self._z[n - 1] = max(x, xp), z
             else:
-                self._x[n - 1] = max(xl + (x - xl) / (c + 1), self._x[n - 2])
+                xp = prev if prev is not None else self._x[n - 2]
+                self._x[n - 1] = max(xl + (x - xl) / (c + 1), xp)
                 self._z[n - 1] = zl + (z - zl) / (c + 1)
             self._count[n - 1] = c + 1
         else:
@@ -117,7 +126,7 @@ class TerrainProfile:
 
     def _append(self, x: float, z: float) -> None:
         n = self._n
-        self._reserve(n + 1)
+        self._reserve(n + 2)
         self._x[n], self._z[n], self._count[n] = max(x, self._x[n - 1]), z, 1
         self._n = n + 1
 
@@ -133,10 +142,24 @@ class TerrainProfile:
         z = np.interp(x, xs, zs)
         return z + self._slope * np.maximum(np.subtract(x, xs[-1]), 0.0)
 
+    @property
+    def extended(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x, z) vertices plus one sentinel vertex ``SENTINEL`` m past the last one on
+        the extrapolation line (views, do not modify): plain linear interpolation on them
+        equals :meth:`query` up to rounding for x < x_last + SENTINEL."""
+        return self._xe, self._ze
+
+    def query_fast(self, x):
+        """:meth:`query` by one interpolation on :attr:`extended` (float64 x, scalar or
+        array, below ``x_last + SENTINEL``)."""
+        return _interp(x, self._xe, self._ze)
+
     def slope(self, x: float) -> float:
         """dz/dx at ``x`` by a central secant over one cell, extrapolation slope ahead."""
         h = 0.5 * self.resolution
-        za, zb = self.query(np.array([x - h, x + h])).tolist()
+        pair = self._pair
+        pair[0], pair[1] = x - h, x + h
+        za, zb = _interp(pair, self._xe, self._ze).tolist()
         return (zb - za) / (2.0 * h)
 
     def on_grid(self, n: int | None = None) -> np.ndarray:
@@ -150,14 +173,18 @@ class TerrainProfile:
         return z
 
     def _update_slope(self) -> None:
-        xs, zs = self.vertices
-        xl, zl = xs[-1], zs[-1]
+        n, x, z = self._n, self._x, self._z
+        if self._views_n != n:  # n or the arrays changed
+            self._xe, self._ze, self._views_n = x[: n + 1], z[: n + 1], n
+        xl, zl = x.item(n - 1), z.item(n - 1)
+        self._last = (xl, zl)
         xb = xl - self.extrap_base
-        if xb < xs[0]:
+        if xb < x.item(0):
             self._slope = 0.0
-            return
-        s = (zl - float(np.interp(xb, xs, zs))) / self.extrap_base
-        self._slope = min(max(s, -self.max_extrap_slope), self.max_extrap_slope)
+        else:  # (xb < xl: the sentinel does not matter here)
+            s = (zl - _interp(xb, self._xe, self._ze).item()) / self.extrap_base
+            self._slope = min(max(s, -self.max_extrap_slope), self.max_extrap_slope)
+        x[n], z[n] = xl + SENTINEL, zl + self._slope * SENTINEL
 
     def _reserve(self, n: int) -> None:
         cap = self._x.size
@@ -170,3 +197,4 @@ class TerrainProfile:
             new = np.full(cap, np.nan) if old.dtype.kind == "f" else np.zeros(cap, old.dtype)
             new[: old.size] = old
             setattr(self, name, new)
+        self._views_n = -1

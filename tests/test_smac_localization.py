@@ -6,11 +6,14 @@ import numpy as np
 import pytest
 
 from smac.localization import (
+    BeliefBatch,
     GridBelief,
+    cell_log_likelihood,
     gaussian_cells,
     likelihood,
     log_likelihood,
     motion_kernel,
+    motion_kernel5,
     predict,
     shift,
     slip_cells,
@@ -180,3 +183,72 @@ def test_belief_stays_normalized_under_adversarial_inputs():
         assert np.all(np.isfinite(g.values)) and np.all(g.values >= 0)
         assert g.values.sum() == pytest.approx(1.0)
         assert math.isfinite(mean) and math.isfinite(std)
+
+
+@pytest.mark.parametrize("d", [0.0, 3e-4, 6e-4, -6e-4, 2e-3, 1e-2])
+@pytest.mark.parametrize("sigma", [5e-5, 1.5e-4, 2e-3])
+@pytest.mark.parametrize("p", [0.0, 0.005, 0.5])
+def test_motion_kernel5_equals_motion_kernel(d, sigma, p):
+    k5 = motion_kernel5(d, sigma, p, 2e-3, 5e-4)
+    k, n0 = motion_kernel(d, sigma, p, 2e-3, 5e-4)
+    if k5 is None:
+        assert not (k.size == 5 and n0 == -2 and sigma < 1.4e-3 and p > 0)
+    else:
+        assert n0 == -2 and k.tolist() == k5
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_cell_log_likelihood_matches_log_likelihood(seed):
+    rng = np.random.default_rng(seed)
+    profs = [random_profile(rng), random_profile(rng)]
+    x = 0.1 + 2e-3 * np.arange(120)
+    edges = np.append(x - 1e-3, x[-1] + 1e-3)
+    rows, wz, coef, cut, refs = [], [], [], [], []
+    for k, prof in enumerate(profs):
+        f = (float(rng.uniform(0.2, 0.24)), float(rng.normal(0, 0.02)))
+        b = None if k else (float(rng.uniform(-0.26, -0.2)), float(rng.normal(0, 0.02)))
+        until = prof.x_last - 0.03
+        bdx = b[0] if b else 0.0
+        rows.append(prof.query(np.stack([edges, edges + f[0], edges + bdx])))
+        wz.append((f[1], b[1] if b else 0.0))
+        coef.append((-0.5 / 4e-3**2, -0.5 / 5e-3**2 if b else 0.0))
+        cut.append(int(np.searchsorted(edges[1:] + f[0], until, "right")))
+        refs.append(log_likelihood(x, prof.query, f, b, 4e-3, 5e-3, until, 2e-3))
+    ll = cell_log_likelihood(np.array(rows), np.array(wz), np.array(coef), cut)
+    assert np.allclose(ll, np.array(refs), rtol=1e-9, atol=1e-9)
+
+
+def test_belief_batch_follows_grid_belief():
+    rng = np.random.default_rng(4)
+    prof = random_profile(rng)
+    ref = [GridBelief(0.2, 0.003, 181, 0.002) for _ in range(2)]
+    bat = BeliefBatch(0.2, 0.003, 181, 0.002, 2)
+    for _ in range(200):
+        ds = [float(rng.choice([6e-4, 0.0, 0.01])) for _ in range(2)]
+        sig = [float(rng.choice([1.5e-4, 3e-3])) for _ in range(2)]
+        for g, d, s in zip(ref, ds, sig, strict=True):
+            g.predict(d, s, 0.005, 5e-4)
+        bat.predict(ds, sig, 0.005, 5e-4)
+        f = (0.22, float(rng.normal(0, 0.01)))
+        liks = [likelihood(log_likelihood(g.grid, prof.query, f, None, 4e-3, 4e-3)) for g in ref]
+        oks = [g.update(lk) for g, lk in zip(ref, liks, strict=True)]
+        assert bat.update(np.array(liks), [0, 1]) == oks
+        for k, g in enumerate(ref):
+            mean, std = g.moments()
+            assert bat.rows[k].moments() == pytest.approx((mean, std), rel=1e-9, abs=1e-12)
+            g.recenter(mean, 0.01)
+            bat.recenter(k, mean, 0.01)
+            assert bat.rows[k].origin == pytest.approx(g.origin, abs=1e-12)
+            assert np.allclose(bat.rows[k].values, g.values, rtol=1e-9, atol=1e-15)
+            assert np.allclose(bat.rows[k].grid, g.grid)
+
+
+def test_profile_query_fast_matches_query():
+    rng = np.random.default_rng(5)
+    prof = random_profile(rng)
+    x = np.linspace(prof.origin - 0.5, prof.x_last + 2.0, 4001)
+    assert np.allclose(prof.query_fast(x), prof.query(x), rtol=0, atol=1e-12)
+    xs = float(rng.uniform(prof.x_last - 0.1, prof.x_last + 0.1))
+    h = 0.5 * prof.resolution
+    za, zb = prof.query(np.array([xs - h, xs + h]))
+    assert prof.slope(xs) == pytest.approx((zb - za) / (2 * h), abs=1e-9)
