@@ -60,8 +60,12 @@ class Tracker:
         decoded video should pass its own Y plane: RGB rebuilt from half-resolution colour
         clips at saturated edges, which shifts a magenta disc's brightness by 0.4 px.
         """
-        s, half = self.stride, self.half
-        coarse = cv2.cvtColor(np.ascontiguousarray(frame[::s, ::s]), cv2.COLOR_RGB2HSV)
+        half = self.half
+        h, w = frame.shape[:2]
+        cw, ch = max(1, w // self.stride), max(1, h // self.stride)
+        small = cv2.resize(frame, (cw, ch), interpolation=cv2.INTER_NEAREST)
+        coarse = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+        scale = np.array([w / cw, h / ch])
         centres = np.full((len(TRACKED_WHEELS), 2), np.nan)
         for i, hue in enumerate(MARKER_HUES):
             mask = cv2.inRange(
@@ -69,10 +73,10 @@ class Tracker:
                 (hue - HUE_TOLERANCE, MIN_SATURATION, MIN_VALUE),
                 (hue + HUE_TOLERANCE, 255, 255),
             )
-            found = _largest_blob(mask)
+            found = _marker_blob(mask)
             if found is None:
                 continue
-            u, v = np.round(found * s).astype(int)
+            u, v = np.round(found * scale).astype(int)
             u0, v0 = max(0, u - half), max(0, v - half)
             window = (slice(v0, v + half + 1), slice(u0, u + half + 1))
             gray = cv2.cvtColor(frame[window], cv2.COLOR_RGB2GRAY) if luma is None else luma[window]
@@ -92,6 +96,23 @@ class Tracker:
         """Pixel centres (3, 2) and wheel centres (3, 2) as world (x, z) m; NaN where missing."""
         pixels = self.detect(frame, luma)
         return pixels, self.calibration.to_plane(pixels)
+
+
+def _marker_blob(mask: np.ndarray) -> np.ndarray | None:
+    """Centroid (u, v) of the marker's region in a coarse mask, or None.
+
+    Usually the mask holds the one disc and its moments give the centroid at once; only
+    when its spread exceeds a single disc's (stray pixels elsewhere) are connected
+    components needed to pick the largest region.
+    """
+    m = cv2.moments(mask, binaryImage=True)
+    area = m["m00"]
+    if area == 0:
+        return None
+    # A disc of area A has mu20 + mu02 = A^2 / (2 pi); allow for the coarse sampling.
+    if m["mu20"] + m["mu02"] <= 1.5 * area * area / (2 * math.pi):
+        return np.array([m["m10"] / area, m["m01"] / area])
+    return _largest_blob(mask)
 
 
 def _largest_blob(mask: np.ndarray) -> np.ndarray | None:
