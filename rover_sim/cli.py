@@ -13,9 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-# Off-screen rendering on the CPU unless the user chose a backend.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 
 class UsageError(Exception):
     """Bad input from the user: one line, exit code 2."""

@@ -35,6 +35,9 @@ MARKER_RADIUS = 0.03  # m, the coloured disc
 # A component is the marker if its area is within these fractions of an unoccluded disc's:
 # a partly hidden disc's centroid is off its centre, so it counts as missing instead.
 AREA_RANGE = (0.6, 1.6)
+# ... and its bounding box as wide and tall as the disc within these fractions (sub-pixel
+# edges and the brightness threshold widen a small disc by about a pixel).
+BOX_RANGE = (0.85, 1.3)
 
 
 class Tracker:
@@ -86,9 +89,20 @@ class Tracker:
             mask = (gray > int(gray[centre]) // 2).astype(np.uint8)
             _, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
             disc = labels[centre]
-            if disc and self.area_range[0] <= stats[disc, cv2.CC_STAT_AREA] <= self.area_range[1]:
+            if disc and self._whole_disc(stats[disc], mask.shape, (u0, v0), (w, h)):
                 centres[i] = centroids[disc] + (u0, v0)
         return centres
+
+    def _whole_disc(self, stat: np.ndarray, window: tuple, origin: tuple, image: tuple) -> bool:
+        """Whether a component is an unoccluded marker disc: the area of one, a bounding
+        box as wide and as tall as one (a disc cut by a stone's edge or the image border
+        is not), not touching the image border."""
+        x, y, bw, bh, area = (int(v) for v in stat[:5])
+        diameter = 2.0 * self.marker_radius_px
+        box_ok = all(BOX_RANGE[0] * diameter <= b <= BOX_RANGE[1] * diameter for b in (bw, bh))
+        u, v = x + origin[0], y + origin[1]
+        inside = u > 0 and v > 0 and u + bw < image[0] and v + bh < image[1]
+        return inside and box_ok and self.area_range[0] <= area <= self.area_range[1]
 
     def track(
         self, frame: np.ndarray, luma: np.ndarray | None = None

@@ -52,6 +52,26 @@ def test_hidden_marker_is_nan_and_counted(run):
     assert np.abs(xz[[0, 2]] - true).max() < 0.004
 
 
+@pytest.mark.parametrize("cover", ["half", "edge"])
+def test_partly_hidden_or_cut_marker_is_missing_not_biased(run, cover):
+    """A disc with a flattened side (a stone's edge in front of it) or cut by the image
+    border would give an off-centre centroid: it must count as missing."""
+    sc, log, calib = run
+    tracker = Tracker(calib)
+    with camera.Renderer(scene_model(sc)) as renderer:
+        frame = renderer.render(log["qpos"][0])
+    clear = tracker.detect(frame)
+    u, v = np.round(clear[1]).astype(int)
+    r = int(round(tracker.marker_radius_px))
+    if cover == "half":  # the lower 40 % of the disc behind an obstacle's edge
+        frame[v + int(0.2 * r) :, u - 2 * r : u + 2 * r] = (90, 80, 70)
+        pixels = tracker.detect(frame)
+    else:  # the image ends through the disc
+        pixels = tracker.detect(np.ascontiguousarray(frame[:, : u + r // 2]))
+    assert np.isnan(pixels[1]).all()
+    assert np.isfinite(pixels[0]).all()
+
+
 def test_tracking_error_ignores_missing():
     tracked = np.array([[[0.0, 0.0], [np.nan, np.nan], [1.0, 0.0]]])
     true = np.array([[[0.003, 0.004], [5.0, 5.0], [1.0, 0.0]]])
