@@ -150,14 +150,15 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
     substeps = scenario.substeps
     # The SMAC controller runs its own estimator; other controllers get one as an
     # observer if the scenario asks for it.
-    own = getattr(controller, "estimator", None)
-    observer = None if own or not scenario.controller.estimator else make_estimator(scenario, sim)
-    est_log = EstimateLog(own or observer, n, scenario.control_dt) if (own or observer) else None
+    estimator, estimate = getattr(controller, "estimator", None), None
+    if estimator is not None:
+        estimate = lambda meas: controller.last_estimate  # noqa: E731
+    elif scenario.controller.estimator:
+        estimator = make_estimator(scenario, sim)
+        estimate = estimator.update
+    est_log = EstimateLog(estimator, n, scenario.control_dt) if estimator else None
 
-    still = np.zeros(6)
-    for _ in range(int(round(scenario.sim.settle_time / scenario.control_dt))):
-        sim.step(still, substeps)
-    sim.data.time = 0.0
+    sim.settle(int(round(scenario.sim.settle_time / scenario.control_dt)) * substeps)
 
     log = Log(sim, n)
     bar = tqdm(
@@ -176,7 +177,7 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
             cmd = controller.command(meas)
             log.record(k, sensordata, meas, cmd)
             if est_log is not None:
-                est_log.record(k, observer.update(meas) if observer else controller.last_estimate)
+                est_log.record(k, estimate(meas))
             sim.act(cmd, substeps)
             bar.update()
 

@@ -162,6 +162,12 @@ class Simulation:
         self._warnings = self.data.warning.number.copy()
 
     # ------------------------------------------------------------------ stepping
+    def settle(self, nstep: int) -> None:
+        """Let the rover come to rest on the ground with its wheels held still, then start
+        the clock at t = 0."""
+        self.step(np.zeros(len(self.actuator)), nstep)
+        self.data.time = 0.0
+
     def step(self, ctrl: np.ndarray, nstep: int) -> None:
         """Apply wheel-speed commands (rad/s) and advance ``nstep`` physics steps."""
         t_start = self.data.time
