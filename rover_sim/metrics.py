@@ -45,7 +45,7 @@ def summarize(log: dict, path: WheelCentrePath, span: tuple[float, float], dt: f
     v_s = log["slip_velocity"]
     abs_slip = np.abs(v_s)
     per_wheel = abs_slip.sum(axis=0) * dt
-    power = np.maximum(log["torque"] * log["wheel_speed"], 0.0)
+    power = np.maximum(log["power"], 0.0)
     max_pitch = float(np.abs(log["chassis_pose"][:, 2]).max())
     traverse_time = traverse(log, span, path.radius)
     by_position = {

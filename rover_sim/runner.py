@@ -183,6 +183,7 @@ def run(scenario: Scenario, seed: int | None = None, progress: bool = False) -> 
 
     logs = log.arrays()
     logs["slip_velocity"], logs["slip_ratio"] = metrics.slip(logs, path)
+    logs["power"] = logs["torque"] * logs["wheel_speed"]  # mechanical power per motor, W
     logs["ground"] = ground
     logs["path_true"] = path.points
     logs["wheel_radius"] = np.array(sim.geometry.wheel_radius)

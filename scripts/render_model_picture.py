@@ -1,0 +1,38 @@
+"""Render the rover's picture for its model folder (models/crabli/crabli.png).
+
+    python scripts/render_model_picture.py
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import cv2  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rover_sim import scenario  # noqa: E402
+from rover_sim.simulation import Simulation  # noqa: E402
+
+OUT = Path(__file__).resolve().parents[1] / "models" / "crabli" / "crabli.png"
+
+
+def main() -> None:
+    sim = Simulation(scenario.from_dict({"terrain": {"type": "step", "x": 0.5}, "duration": 1.0}))
+    sim.settle(500)
+    model, data = sim.model, sim.data
+    model.vis.global_.offwidth, model.vis.global_.offheight = 960, 600
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = data.xpos[sim.chassis_id] + np.array([0.05, 0.0, -0.04])
+    cam.distance, cam.azimuth, cam.elevation = 1.1, -125.0, -22.0  # front-left
+    with mujoco.Renderer(model, 600, 960) as renderer:
+        renderer.update_scene(data, cam)
+        cv2.imwrite(str(OUT), cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR))
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()
