@@ -27,28 +27,48 @@ from rover_sim.stats import Estimate, mean_ci, paired_difference
 
 @dataclass(frozen=True)
 class Metric:
+    """A summary figure: ``get`` reads it (SI ``unit``) from a run's summary; the Markdown
+    table shows it times ``scale`` in ``shown`` units (the CSV stays SI)."""
+
     key: str
     label: str
     unit: str
     get: Callable[[dict], float | None]
     fmt: str = "{:.3g}"
+    scale: float = 1.0
+    shown: str | None = None
+
+    @property
+    def heading(self) -> str:
+        unit = self.shown if self.shown is not None else self.unit
+        return f"{self.label} ({unit})" if unit else self.label
 
 
 def _by_position(position: str) -> Callable[[dict], float]:
     return lambda s: s["slip_mean_abs_by_position_mps"][position]
 
 
+_MM = {"scale": 1000.0}
 METRICS = (
-    Metric("slip_front", "mean |slip| front", "m/s", _by_position("front")),
-    Metric("slip_middle", "mean |slip| middle", "m/s", _by_position("middle")),
-    Metric("slip_back", "mean |slip| back", "m/s", _by_position("back")),
-    Metric("slip_all", "mean |slip| all", "m/s", lambda s: s["slip_mean_abs_mps"]),
+    Metric("slip_front", "mean abs slip, front", "m/s", _by_position("front"), **_MM, shown="mm/s"),
+    Metric(
+        "slip_middle", "mean abs slip, middle", "m/s", _by_position("middle"), **_MM, shown="mm/s"
+    ),
+    Metric("slip_back", "mean abs slip, back", "m/s", _by_position("back"), **_MM, shown="mm/s"),
+    Metric(
+        "slip_all",
+        "mean abs slip, all",
+        "m/s",
+        lambda s: s["slip_mean_abs_mps"],
+        **_MM,
+        shown="mm/s",
+    ),
     Metric("slip_distance", "slip distance", "m", lambda s: s["slip_distance_m"]),
     Metric("energy", "energy", "J", lambda s: s["energy_J"]),
     Metric("traverse_time", "traverse time", "s", lambda s: s["traverse_time_s"]),
     Metric("success", "success rate", "", lambda s: float(s["success"]), "{:.2f}"),
-    Metric("profile_rmse", "profile RMSE", "m", lambda s: s["profile_rmse_m"]),
-    Metric("loc_rmse", "localization RMSE", "m", lambda s: s["loc_rmse_m"]),
+    Metric("profile_rmse", "profile RMSE", "m", lambda s: s["profile_rmse_m"], **_MM, shown="mm"),
+    Metric("loc_rmse", "localization RMSE", "m", lambda s: s["loc_rmse_m"], **_MM, shown="mm"),
 )
 
 
@@ -191,14 +211,14 @@ def _relative(diff: Estimate, base: Estimate) -> str:
 
 def markdown(table: dict, diffs: dict, baseline: str = "fixed") -> str:
     """Two tables: every metric as mean [95 % CI]; differences against the baseline."""
-    head = [f"{m.label}" + (f" ({m.unit})" if m.unit else "") for m in METRICS]
+    head = [m.heading for m in METRICS]
     lines = [
         "| scenario | controller | n | " + " | ".join(head) + " |",
         "|" + "---|" * (len(head) + 3),
     ]
     for (name, controller), est in sorted(table.items()):
         n = max(e.n for e in est.values())
-        cells = [est[m.key].format(m.fmt) for m in METRICS]
+        cells = [est[m.key].scaled(m.scale).format(m.fmt) for m in METRICS]
         lines.append(f"| {name} | {controller} | {n} | " + " | ".join(cells) + " |")
     if diffs:
         lines += [
@@ -212,7 +232,7 @@ def markdown(table: dict, diffs: dict, baseline: str = "fixed") -> str:
         for (name, controller), est in sorted(diffs.items()):
             base = table[name, baseline]
             cells = [
-                est[m.key].format(m.fmt)
+                est[m.key].scaled(m.scale).format(m.fmt)
                 + ("*" if est[m.key].significant else "")
                 + _relative(est[m.key], base[m.key])
                 for m in METRICS

@@ -29,6 +29,10 @@ class Estimate:
             return fmt.format(self.mean)
         return f"{fmt.format(self.mean)} [{fmt.format(self.lo)}, {fmt.format(self.hi)}]"
 
+    def scaled(self, factor: float) -> Estimate:
+        """The same estimate in other units (value times ``factor``)."""
+        return Estimate(self.mean * factor, self.lo * factor, self.hi * factor, self.n)
+
     @property
     def significant(self) -> bool:
         """True when the interval excludes zero."""
