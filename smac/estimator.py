@@ -16,15 +16,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
 from smac.geometry import RoverGeometry
 from smac.kinematics import back_relative, front_relative, side_sign
-from smac.localization import BeliefBatch, cell_log_likelihood
+from smac.localization import BeliefBatch, cell_log_likelihood_flat
 from smac.measurement import SIDES, Measurement
-from smac.profile import SENTINEL, TerrainProfile
+from smac.profile import SENTINEL, TerrainProfile, _interp
 
 
 def _p(default: float, doc: str, lo: float | None = None, hi: float | None = None):
@@ -105,15 +106,42 @@ class SideEstimate(NamedTuple):
     fallback: bool
 
 
-@dataclass(frozen=True)
 class Estimate:
     """Output of :meth:`SmacEstimator.update`; ``counters`` are cumulative per side
     (left, right): encoder_missing, front_skipped, back_skipped, fallbacks,
-    profile_skipped, profile_rejected."""
+    profile_skipped, profile_rejected. Immutable; ``counters`` may be given as the dict
+    or (internally) as a snapshot tuple from which the dict is built on first access."""
 
-    t: float
-    sides: tuple[SideEstimate, SideEstimate]
-    counters: dict[str, tuple[int, int]]
+    __slots__ = ("t", "sides", "_counters")
+
+    def __init__(self, t: float, sides: tuple[SideEstimate, SideEstimate], counters) -> None:
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "sides", sides)
+        object.__setattr__(self, "_counters", counters)
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Estimate is immutable")
+
+    @property
+    def counters(self) -> dict[str, tuple[int, int]]:
+        """Cumulative per-side (left, right) counts at the time of this estimate."""
+        c = self._counters
+        if isinstance(c, tuple):  # (left counts, right counts, left rejected, right rejected)
+            a, b, ra, rb = c
+            c = dict(zip(_COUNT_KEYS, zip(a, b, strict=True), strict=True))
+            c["profile_rejected"] = (ra, rb)
+            object.__setattr__(self, "_counters", c)
+        return c
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Estimate):
+            return NotImplemented
+        return (self.t, self.sides, self.counters) == (other.t, other.sides, other.counters)
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return f"Estimate(t={self.t!r}, sides={self.sides!r}, counters={self.counters!r})"
 
     @property
     def mw_x(self) -> np.ndarray:
@@ -125,6 +153,8 @@ class Estimate:
         """(6, 2) estimated (x, z) in WHEELS order."""
         return np.array([p for s in self.sides for p in (s.front, s.middle, s.back)])
 
+
+_new_side = partial(tuple.__new__, SideEstimate)  # SideEstimate(*v) without the Python __new__
 
 _COUNT_KEYS = ("encoder_missing", "front_skipped", "back_skipped", "fallbacks", "profile_skipped")
 _MISSING, _FRONT_SKIPPED, _BACK_SKIPPED, _FALLBACKS, _PROFILE_SKIPPED = range(5)
@@ -193,11 +223,33 @@ class SmacEstimator:
             geom.back_dz,
         )
         self._signs = tuple(side_sign(s) for s in SIDES)
-        self._wz = np.zeros((len(SIDES), 2))
-        self._coef = np.zeros((len(SIDES), 2))
+        self._wz = np.zeros((len(SIDES), 2, 1))
+        self._coef = np.zeros((len(SIDES), 1, 2))
         self._cf = -0.5 / p.sigma_front**2
         self._cb = -0.5 / p.sigma_back**2
         self._recenter_tol = p.recenter_fraction * self.beliefs[0].width
+        # hot-path constants and scratch (same arithmetic as the plain expressions)
+        h = 0.5 * p.profile_resolution
+        self._hot = (
+            geom.wheel_radius,
+            p.max_step,
+            p.sigma_motion_min**2,
+            p.sigma_motion**2,
+            p.sigma_encoder_missing,
+            p.p_slip,
+            p.slip_edge,
+            h,
+            2.0 * h,
+            p.front_margin,
+        )
+        self._ds, self._sigmas, self._terms = [0.0, 0.0], [0.0, 0.0], [None, None]
+        self._pair, self._bnd = np.empty(2), np.empty(2)
+        self._coef_terms = [None, None]  # (front_term, back_term) that _coef holds
+        bat = self._batch
+        self._e0, self._e1 = bat.edges.item(0), bat.edges.item(-1)
+        self._qflat = tuple(bat._q[k].reshape(-1) for k in range(len(SIDES)))  # views
+        self._qfront = tuple(bat._q[k, 1, 1:] for k in range(len(SIDES)))
+        assert all(np.shares_memory(v, bat._q) for v in self._qflat)
 
     def _front(self, beta: float, phi: float) -> tuple[float, float]:
         a0, lf = self._kin[0], self._kin[1]
@@ -216,79 +268,96 @@ class SmacEstimator:
 
     def update(self, meas: Measurement) -> Estimate:
         """Run motion update, sensor update and profiling for both sides."""
-        p, bat, profs, states = self.params, self._batch, self.profiles, self._state
+        bat, profs, states = self._batch, self.profiles, self._state
+        (r, max_step, smin2, sm2, smiss, p_slip, edge, h, h2, fmargin) = self._hot
+        isfinite, sqrt, cos, sin = math.isfinite, math.sqrt, math.cos, math.sin
         t = float(meas.t)
-        first = self._t is None
-        dt = 0.0 if first else t - self._t
+        prev_t = self._t
         angles = meas.wheel_angle
-        r = self.geom.wheel_radius
         encs = (float(angles[1]), float(angles[4]))
-        ok_enc = [math.isfinite(e) for e in encs]
-        if not first:  # 1. motion update (both sides in one call)
-            ds, sigmas = [], []
-            for k, st in enumerate(states):
-                enc = encs[k]
-                d = math.nan
-                if st.angle is not None:
-                    d = r * (enc - st.angle) - st.pending
-                good = abs(d) <= p.max_step * (1 + st.missing)
-                ok_enc[k] = good
-                if good:
+        ok_enc = [isfinite(encs[0]), isfinite(encs[1])]
+        if prev_t is not None:  # 1. motion update (both sides in one call)
+            dt = t - prev_t
+            ds, sigmas, pair = self._ds, self._sigmas, self._pair
+            for k in (0, 1):
+                st, enc = states[k], encs[k]
+                d = math.nan if st.angle is None else r * (enc - st.angle) - st.pending
+                if abs(d) <= max_step * (1 + st.missing):
                     st.angle, st.pending, st.missing, st.last_d = enc, 0.0, 0, d
-                    sigma = math.sqrt(p.sigma_motion_min**2 + p.sigma_motion**2 * abs(d))
+                    sigmas[k] = sqrt(smin2 + sm2 * abs(d))
                 else:
+                    ok_enc[k] = False
                     st.counts[_MISSING] += 1
                     d = r * float(meas.wheel_rate[3 * k + 1]) * dt
-                    if not abs(d) <= p.max_step:
+                    if not abs(d) <= max_step:
                         d = st.last_d
                     st.pending += d
                     st.missing += 1
-                    sigma = p.sigma_encoder_missing
-                slope = profs[k].slope(st.mean)
-                ds.append(d / math.sqrt(1.0 + slope * slope))
-                sigmas.append(sigma)
-            bat.predict(ds, sigmas, p.p_slip, p.slip_edge)
-        for k, st in enumerate(states):
-            if st.angle is None and math.isfinite(encs[k]):
+                    sigmas[k] = smiss
+                x = st.mean  # slope of the profile there (TerrainProfile.slope)
+                pair[0], pair[1] = x - h, x + h
+                prof = profs[k]
+                xe, ze = prof._xe, prof._ze  # (prof.extended, without the property)
+                za, zb = _interp(pair, xe, ze).tolist()
+                slope = (zb - za) / h2
+                ds[k] = d / sqrt(1.0 + slope * slope)
+            bat.predict(ds, sigmas, p_slip, edge)
+        for k in (0, 1):
+            st = states[k]
+            if st.angle is None and isfinite(encs[k]):
                 st.angle, st.pending, st.missing = encs[k], 0.0, 0
 
-        beta, theta = float(meas.pitch), float(meas.bogie[2])
-        bog = meas.bogie
-        terms = []
-        for k, st in enumerate(states):  # 2. sensor geometry per side
+        # 2. sensor geometry per side (smac.kinematics.front_relative / back_relative)
+        a0, lf, px, pz, mx0, mz0, bx, rz, bdy, bdz = self._kin
+        beta, bog = float(meas.pitch), meas.bogie
+        theta = float(bog[2])
+        beta_ok, theta_ok = isfinite(beta), isfinite(theta)
+        if beta_ok:
+            cb, sb = cos(beta), sin(beta)
+        if theta_ok:
+            sth, cth = sin(theta), cos(theta)
+        terms = self._terms
+        for k in (0, 1):
+            st = states[k]
             phi = float(bog[k])
-            front_term = math.isfinite(beta) and math.isfinite(phi)
-            back_term = front_term and math.isfinite(theta)
+            front_term = beta_ok and isfinite(phi)
+            back_term = front_term and theta_ok
             front = back = None
             if front_term:
-                front = self._front(beta, phi)
+                a = beta + phi + a0
+                front = (lf * cos(a), lf * sin(a))
                 st.angles = (beta, phi, theta if back_term else st.angles[2])
+                if back_term:
+                    c, si = cos(phi), sin(phi)
+                    ux = bx - (px + c * mx0 - si * mz0)
+                    uz = rz + self._signs[k] * bdy * sth + bdz * cth - (pz + si * mx0 + c * mz0)
+                    back = (cb * ux - sb * uz, sb * ux + cb * uz)
+                else:
+                    st.counts[_BACK_SKIPPED] += 1
             else:
                 st.counts[_FRONT_SKIPPED] += 1
-            if back_term:
-                back = self._back(beta, phi, theta, self._signs[k])
-            else:
                 st.counts[_BACK_SKIPPED] += 1
-            terms.append((front_term, back_term, front, back))
-        active = [k for k in range(len(states)) if terms[k][0]]
-        fallbacks = [False] * len(states)
-        self._moments = None
-        if active:  # 3. sensor update (both sides in one pass)
-            self._sensor_update(terms, active, fallbacks)
+            terms[k] = (front_term, back_term, front, back)
+        fallbacks = [False, False]
+        moments = None
+        if terms[0][0] or terms[1][0]:  # 3. sensor update (both sides in one pass)
+            moments = self._sensor_update(terms, fallbacks, fmargin)
+        if moments is None:
+            moments = bat.moments()
 
-        moments = self._moments or bat.moments()
-        self._moments = None
         sides = []
-        tol, half = self._recenter_tol, bat._half * bat.dx
-        for k, st in enumerate(states):  # 4. recentring and 5. profiling
-            prof = profs[k]
+        tol, half, origins = self._recenter_tol, bat._half * bat.dx, bat.origins
+        for k in (0, 1):  # 4. recentring and 5. profiling
+            st, prof = states[k], profs[k]
             front_term, back_term, front, back = terms[k]
             mean, std = moments[k]
-            if abs(mean - (bat.origins[k] + half)) > tol and bat.recenter(k, mean, tol):
+            if abs(mean - (origins[k] + half)) > tol and bat.recenter(k, mean, tol):
                 mean, std = bat.moments()[k]
             st.mean = mean
-            if mean < prof.x_last + 0.5 * SENTINEL:
-                zm = prof.query_fast(mean).item()
+            x_last = prof._last[0]  # (prof.x_last)
+            if mean < x_last + 0.5 * SENTINEL:
+                xe, ze = prof._xe, prof._ze
+                zm = _interp(mean, xe, ze).item()
             else:
                 zm = float(prof.query(mean))
             b, f, th = st.angles
@@ -299,48 +368,71 @@ class SmacEstimator:
             else:
                 st.counts[_PROFILE_SKIPPED] += 1
             sides.append(
-                SideEstimate(
-                    mean,
-                    std,
-                    (mean + fdx, zm + fdz),
-                    (mean, zm),
-                    (mean + bdx, zm + bdz),
-                    ok_enc[k],
-                    front_term,
-                    back_term,
-                    fallbacks[k],
+                _new_side(
+                    (
+                        mean,
+                        std,
+                        (mean + fdx, zm + fdz),
+                        (mean, zm),
+                        (mean + bdx, zm + bdz),
+                        ok_enc[k],
+                        front_term,
+                        back_term,
+                        fallbacks[k],
+                    )
                 )
             )
         self._t = t
-        return Estimate(t, tuple(sides), self.counters)
+        s0, s1 = states
+        snap = (tuple(s0.counts), tuple(s1.counts), profs[0].rejected, profs[1].rejected)
+        return Estimate(t, tuple(sides), snap)
 
-    def _sensor_update(self, terms, active, fallbacks) -> None:
-        p, bat, profs, states = self.params, self._batch, self.profiles, self._state
-        offsets = []
-        wz, coef = self._wz, self._coef
-        fronts_until = []
-        for k, (front_term, back_term, front, back) in enumerate(terms):
-            f = front if front_term else (0.0, 0.0)
-            b = back if back_term else (0.0, 0.0)
-            offsets.append((f[0], b[0]))
-            wz[k, 0], wz[k, 1] = f[1], b[1]
-            coef[k, 0] = self._cf if front_term else 0.0
-            coef[k, 1] = self._cb if back_term else 0.0
-            fronts_until.append(profs[k].x_last - p.front_margin)
-        q = bat.query_points(offsets)
-        top_x = bat.edges.item(-1) + max(0.0, *(max(o) for o in offsets))
-        z = [
-            prof.query_fast(qk.ravel()).reshape(qk.shape)
-            if o + top_x < prof.x_last + 0.5 * SENTINEL
-            else prof.query(qk)
-            for prof, qk, o in zip(profs, q, bat.origins, strict=True)
-        ]
-        cut = [int(q[k, 1, 1:].searchsorted(u, "right")) for k, u in enumerate(fronts_until)]
-        ll = cell_log_likelihood(z, wz, coef, cut, bat._ll)
-        oks, self._moments = bat.sensor_update(ll, active)
+    def _sensor_update(self, terms, fallbacks, fmargin):
+        """Sensor update of both sides (a side without a front term keeps its prior);
+        returns the per-side (mean, std)."""
+        bat, profs = self._batch, self.profiles
+        wz, coef, qo, bnd = self._wz, self._coef, bat._qoff, self._bnd
+        origins, e0, e1 = bat.origins, self._e0, self._e1
+        zs, cut, active, spans = [], [], [], []
+        for k in (0, 1):
+            front_term, back_term, front, back = terms[k]
+            fx, fz = front if front_term else (0.0, 0.0)
+            bx, bz = back if back_term else (0.0, 0.0)
+            if front_term:
+                active.append(k)
+            wz[k, 0, 0], wz[k, 1, 0] = fz, bz
+            if self._coef_terms[k] != (front_term, back_term):  # coef only when it changes
+                coef[k, 0, 0] = self._cf if front_term else 0.0
+                coef[k, 0, 1] = self._cb if back_term else 0.0
+                self._coef_terms[k] = (front_term, back_term)
+            o = origins[k]
+            span = (o, o + fx, o + bx)
+            qo[k, 0, 0], qo[k, 1, 0], qo[k, 2, 0] = span
+            spans.append(span)
+        q = np.add(bat.edges, qo, out=bat._q)
+        for k in (0, 1):
+            prof = profs[k]
+            span = spans[k]
+            lo, hi = min(span) + e0, max(span) + e1
+            xe, ze = prof._xe, prof._ze
+            x_last = prof._last[0]  # (prof.x_last)
+            if hi < x_last + 0.5 * SENTINEL:
+                # only the vertices that cover the query span (the cost does not grow
+                # with the track length); np.interp on them gives the same numbers
+                bnd[0], bnd[1] = lo - 1e-9, hi + 1e-9
+                i0, i1 = xe.searchsorted(bnd, "right").tolist()
+                i0 = i0 - 1 if i0 > 0 else 0
+                zs.append(_interp(self._qflat[k], xe[i0 : i1 + 1], ze[i0 : i1 + 1]))
+            else:
+                zs.append(prof.query(q[k]).ravel())
+            cut.append(int(self._qfront[k].searchsorted(x_last - fmargin, "right")))
+        ll = cell_log_likelihood_flat(zs, wz, coef, cut, bat._ll)
+        oks, moments = bat.sensor_update(ll[:, 0], active)
+        states = self._state
         for k, good in zip(active, oks, strict=True):
             fallbacks[k] = not good
             states[k].counts[_FALLBACKS] += not good
+        return moments
 
     @property
     def counters(self) -> dict[str, tuple[int, int]]:

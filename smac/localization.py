@@ -18,6 +18,13 @@ import numpy as np
 
 _SQRT2 = math.sqrt(2.0)
 
+try:  # the compiled kernel of np.correlate(a, v, "valid"), without the Python wrapper
+    from numpy._core.multiarray import correlate as _correlate
+except ImportError:  # pragma: no cover
+
+    def _correlate(a, v, mode):
+        return np.correlate(a, v, "valid")
+
 
 def gaussian_cells(sigma: float, dx: float) -> np.ndarray:
     """Zero-mean discrete normal on cells of width ``dx``, odd length, sum 1, whose
@@ -269,19 +276,24 @@ class GridBelief:
 
 class _LLWork:
     """Scratch arrays of :func:`cell_log_likelihood` (never returned), flat so that every
-    op is on contiguous memory; the views are made once."""
+    op is on contiguous memory; the views are made once. The squares and the products
+    of neighbours come from one multiply: rows (g, g) times rows (g, g shifted by one)
+    of the flat gap g (padded with one zero)."""
 
     def __init__(self, r: int, m: int) -> None:
         n = 2 * r * m
-        self.gap = np.empty((r, 2, m))
+        buf = np.zeros(n + 1)
+        self.flat = buf[:n]
+        self.gap = self.flat.reshape(r, 2, m)
         self.gap_rows = tuple(self.gap)
-        self.flat = self.gap.reshape(-1)
-        self.flat_lo, self.flat_hi = self.flat[:-1], self.flat[1:]
-        self.sq = np.empty(n)
-        self.sq_lo, self.sq_hi = self.sq[:-1], self.sq[1:]
-        prod = np.empty(n)
-        self.lohi = prod[:-1]
-        self.cells = prod.reshape(r, 2, m)[:, :, : m - 1]
+        st = np.lib.stride_tricks.as_strided
+        step = buf.strides[0]
+        self.pair_a = st(buf, (2, n), (0, step), writeable=False)
+        self.pair_b = st(buf, (2, n), (step, step), writeable=False)
+        self.prod = np.empty((2, n))  # (squares, lo*hi)
+        self.sq_lo, self.sq_hi = self.prod[0, :-1], self.prod[0, 1:]
+        self.lohi = self.prod[1, :-1]  # (junk across row ends)
+        self.cells = self.prod[1].reshape(r, 2, m)[:, :, : m - 1]
         self.e2 = np.empty(n - 1)
         self.zeros = np.zeros(n - 1)
 
@@ -318,8 +330,7 @@ def cell_log_likelihood(
         for zk, gk in zip(z, w.gap_rows, strict=True):
             np.subtract(zk[1:], zk[:1], out=gk)
     np.subtract(w.gap, wz if wz.ndim == 3 else wz[:, :, None], out=w.gap)
-    np.multiply(w.flat, w.flat, out=w.sq)
-    np.multiply(w.flat_lo, w.flat_hi, out=w.lohi)  # lo*hi (junk across row ends)
+    np.multiply(w.pair_a, w.pair_b, out=w.prod)  # squares, and lo*hi
     np.maximum(w.lohi, w.zeros, out=w.lohi)
     np.minimum(w.sq_lo, w.sq_hi, out=w.e2)
     np.minimum(w.e2, w.lohi, out=w.lohi)
@@ -330,8 +341,34 @@ def cell_log_likelihood(
             cells[k, 0, max(c, 0) :] = 0.0
     if out is None:
         out = np.empty((r, 1, m - 1))
-    np.matmul(coef[:, None, :], cells, out=out)
+    np.matmul(coef if coef.ndim == 3 else coef[:, None, :], cells, out=out)
     return out[:, 0, :]
+
+
+def cell_log_likelihood_flat(zs, wz: np.ndarray, coef: np.ndarray, front_cells, out):
+    """:func:`cell_log_likelihood` for a list of R flat (3*(n+1),) height arrays (the
+    rows middle, front, back of each side back to back), ``wz`` (R, 2, 1), ``coef``
+    (R, 1, 2) and ``out`` (R, 1, n): the same operations without the argument
+    dispatch. Returns ``out``."""
+    r, m = len(zs), out.shape[2] + 1
+    w = _LL_WORK.get((r, m))
+    if w is None:
+        w = _LL_WORK[(r, m)] = _LLWork(r, m)
+    gap = w.gap_rows
+    for k in range(r):
+        zk = zs[k].reshape(3, m)
+        np.subtract(zk[1:], zk[:1], out=gap[k])
+    np.subtract(w.gap, wz, out=w.gap)
+    np.multiply(w.pair_a, w.pair_b, out=w.prod)  # squares, and lo*hi
+    np.maximum(w.lohi, w.zeros, out=w.lohi)
+    np.minimum(w.sq_lo, w.sq_hi, out=w.e2)
+    np.minimum(w.e2, w.lohi, out=w.lohi)
+    cells = w.cells
+    for k in range(r):
+        c = front_cells[k]
+        if c < m - 1:
+            cells[k, 0, max(c, 0) :] = 0.0
+    return np.matmul(coef, cells, out=out)
 
 
 class BeliefRow:
@@ -375,19 +412,24 @@ class BeliefBatch:
         self.dx, self.cells, self.n_rows = g.dx, cells, rows
         self.origins = [g.origin] * rows
         self.arange = g._arange
-        self._bufs = [np.zeros((rows, cells + 4)) for _ in range(2)]
+        # three zero-padded buffers: the current belief, the motion update output and
+        # the sensor update output rotate among them (no copies)
+        self._bufs = [np.zeros((rows, cells + 4)) for _ in range(3)]
         self._vals = [b[:, 2 : cells + 2] for b in self._bufs]
-        self._wins = [
-            np.lib.stride_tricks.sliding_window_view(b, cells, axis=1) for b in self._bufs
-        ]
-        self._outs = [b[:, None, 2 : cells + 2] for b in self._bufs]
+        # per buffer: (full padded rows, value rows), for the correlation in predict
+        self._rows = [(tuple(b), tuple(b[:, 2 : cells + 2])) for b in self._bufs]
         self._cur = 0
+        # after a fast sensor update the current rows hold the unnormalized posterior
+        # and _pending its per-row sums: predict folds 1/sum into its kernel, and
+        # reading ``values`` divides (as the sensor update would have)
+        self._pending: list[float] | None = None
+        self._prev = 1  # any buffer other than the current one
         self._vals[0][:] = g.values
         u = self.arange - 0.5 * (cells - 1)
         self._u = np.ascontiguousarray(np.stack([np.ones(cells), u, u * u], axis=1))
         self._m = np.empty((rows, 3))
         self._half = 0.5 * (cells - 1)
-        self._kern = np.zeros((rows, 1, 5))
+        self._kconst = None  # constants of the inline motion_kernel5 in predict
         self.edges = dx * (np.arange(cells + 1) - 0.5)  # cell edges relative to origin
         self._q = np.empty((rows, 3, cells + 1))
         self._qoff = np.zeros((rows, 3, 1))
@@ -398,7 +440,11 @@ class BeliefBatch:
     @property
     def values(self) -> np.ndarray:
         """(R, cells) probability masses (a view; rows sum to 1)."""
-        return self._vals[self._cur]
+        vals = self._vals[self._cur]
+        if self._pending is not None:  # the division the last sensor update deferred
+            np.divide(vals, np.array(self._pending)[:, None], out=vals)
+            self._pending = None
+        return vals
 
     def moments(self) -> list[tuple[float, float]]:
         """Per row (mean, std) of x, m."""
@@ -423,13 +469,15 @@ class BeliefBatch:
         can underflow; otherwise the row is redone exactly as :func:`likelihood` and
         :func:`update` do."""
         vals = self.values
-        post = np.exp(log_lik, out=self._tmp)
+        spare = 3 - self._cur - self._prev  # the buffer that is neither current nor prev
+        post = np.exp(log_lik, out=self._vals[spare])
         np.multiply(post, vals, out=post)
-        m = np.matmul(post, self._u, out=self._m)
-        sums = m.tolist()
+        sums = np.matmul(post, self._u, out=self._m).tolist()
         fast = [sums[r][0] > 1e-100 and math.isfinite(sums[r][0]) for r in rows]
         if len(rows) == self.n_rows and all(fast):
-            np.divide(post, m[:, :1], out=vals)
+            # the posterior becomes the belief; its division by the sums is deferred
+            self._prev, self._cur = self._cur, spare
+            self._pending = [m[0] for m in sums]
             return fast, self._moments(sums)
         ok = []
         for r, f in zip(rows, fast, strict=True):
@@ -445,28 +493,58 @@ class BeliefBatch:
     def predict(self, ds, sigmas, p_slip: float, edge: float) -> None:
         """Motion update of every row by its nominal x displacement ``ds[k]`` (m)."""
         dx, w = self.dx, self.cells
-        ks = [motion_kernel5(d, s, p_slip, dx, edge) for d, s in zip(ds, sigmas, strict=True)]
-        old, new = self._cur, 1 - self._cur
+        pending, self._pending = self._pending, None
+        old, new = self._cur, 3 - self._cur - self._prev
         src, dst = self._bufs[old], self._bufs[new]
-        if None not in ks:  # the usual case: one matmul over a sliding window
-            kern, folds = self._kern, []
-            for r, (k0, k1, k2, k3, k4) in enumerate(ks):
-                kern[r, 0] = (k4, k3, k2, k1, k0)
-                b0, b1 = src.item(r, 2), src.item(r, 3)
-                c0, c1 = src.item(r, w), src.item(r, w + 1)
-                folds.append((b0 * (k0 + k1) + b1 * k0, c1 * (k3 + k4) + c0 * k4))
-            np.matmul(kern, self._wins[old], out=self._outs[new])
-            for r, (lo, hi) in enumerate(folds):
-                dst[r, 2] += lo
-                dst[r, w + 1] += hi
-        else:
-            vals = self._vals[old]
-            for r, (d, s) in enumerate(zip(ds, sigmas, strict=True)):
-                k, n0 = motion_kernel(d, s, p_slip, dx, edge)
-                dst[r, 2 : w + 2] = predict(vals[r], k, n0)
-        for r, d in enumerate(ds):
+        srows, drows = self._rows[old][0], self._rows[new][1]
+        consts = self._kconst
+        if consts is None or consts[0] != (p_slip, edge):
+            consts = self._kconst = (
+                (p_slip, edge),
+                0.7 * dx,
+                (math.pi * edge) ** 2 / 3.0,
+                dx * dx,
+                1.0 - p_slip,
+            )
+        _, sig_max, var_e, dx2, q = consts
+        for r in range(self.n_rows):
+            # motion_kernel5 inline (same arithmetic, same order)
+            d, sigma = ds[r], sigmas[r]
+            k = None
+            if sigma < sig_max and p_slip > 0.0:
+                a = 0.5 * (sigma / dx) ** 2
+                mu = -0.5 * d
+                var = d * d / 12.0 + var_e
+                n = round(mu / dx)
+                u = mu / dx - n
+                s2 = var / dx2
+                ns = n - 1
+                if s2 + u * u <= 1.0 and -2 <= ns <= 0:
+                    b = 0.5 * (s2 + u * u)
+                    k = [0.0, q * a, q * (1.0 - 2.0 * a), q * a, 0.0]
+                    k[ns + 2] += p_slip * (b - 0.5 * u)
+                    k[ns + 3] += p_slip * (1.0 - 2.0 * b)
+                    k[ns + 4] += p_slip * (b + 0.5 * u)
+            if k is not None:  # the usual case: a 5-tap correlation
+                k0, k1, k2, k3, k4 = k
+                if pending is not None:  # the deferred normalization
+                    s0 = pending[r]
+                    k0, k1, k2, k3, k4 = k0 / s0, k1 / s0, k2 / s0, k3 / s0, k4 / s0
+                srow = srows[r]
+                b0, b1 = srow.item(2), srow.item(3)
+                c0, c1 = srow.item(w), srow.item(w + 1)
+                row = drows[r]
+                row[:] = _correlate(srow, np.array((k4, k3, k2, k1, k0)), 0)
+                row[0] = row.item(0) + (b0 * (k0 + k1) + b1 * k0)
+                row[-1] = row.item(-1) + (c1 * (k3 + k4) + c0 * k4)
+            else:
+                km, n0 = motion_kernel(d, sigma, p_slip, dx, edge)
+                v = src[r, 2 : w + 2]
+                if pending is not None:
+                    v = v / pending[r]
+                dst[r, 2 : w + 2] = predict(v, km, n0)
             self.origins[r] += d
-        self._cur = new
+        self._prev, self._cur = old, new
 
     def query_points(self, offsets) -> np.ndarray:
         """(R, 3, cells+1) x of the cell edges, plus each row's (0, front dx, back dx)."""

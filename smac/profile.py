@@ -105,16 +105,20 @@ class TerrainProfile:
             self._z[i] = z if c == 0 else self._z[i] + (z - self._z[i]) / (c + 1)
             self._count[i] = c + 1
         elif math.hypot(x - xl, z - zl) < res:
-            c = self._count.item(n - 1)
-            prev = self._x.item(n - 2) if n >= 2 else None
+            xs, counts = self._x, self._count
+            c = counts.item(n - 1)
+            prev = xs.item(n - 2) if n >= 2 else None
             if c == 0:
-                xp = prev if prev is not None else self._x.item(0)
-                self._x[n - 1], self._z[n - 1] = max(x, xp), z
+                xp = prev if prev is not None else xs.item(0)
+                xn, zn = max(x, xp), z
             else:
-                xp = prev if prev is not None else self._x[n - 2]
-                self._x[n - 1] = max(xl + (x - xl) / (c + 1), xp)
-                self._z[n - 1] = zl + (z - zl) / (c + 1)
-            self._count[n - 1] = c + 1
+                xp = prev if prev is not None else xs.item(n - 2)
+                xn, zn = max(xl + (x - xl) / (c + 1), xp), zl + (z - zl) / (c + 1)
+            xs[n - 1], self._z[n - 1] = xn, zn
+            counts[n - 1] = c + 1
+            self._raw = (x, z)
+            self._update_slope(float(xn), zn)
+            return True
         else:
             rx, rz = self._raw
             if self._count[n - 1] > 1 and math.hypot(x - rx, z - rz) >= res:
@@ -172,19 +176,24 @@ class TerrainProfile:
         z[xg > xs[-1] + 1e-12] = np.nan
         return z
 
-    def _update_slope(self) -> None:
+    def _update_slope(self, xl: float | None = None, zl: float = 0.0) -> None:
+        # (xl, zl): the last vertex, if the caller knows it
         n, x, z = self._n, self._x, self._z
         if self._views_n != n:  # n or the arrays changed
             self._xe, self._ze, self._views_n = x[: n + 1], z[: n + 1], n
-        xl, zl = x.item(n - 1), z.item(n - 1)
+        if xl is None:
+            xl, zl = x.item(n - 1), z.item(n - 1)
         self._last = (xl, zl)
-        xb = xl - self.extrap_base
+        base = self.extrap_base
+        xb = xl - base
         if xb < x.item(0):
-            self._slope = 0.0
+            slope = 0.0
         else:  # (xb < xl: the sentinel does not matter here)
-            s = (zl - _interp(xb, self._xe, self._ze).item()) / self.extrap_base
-            self._slope = min(max(s, -self.max_extrap_slope), self.max_extrap_slope)
-        x[n], z[n] = xl + SENTINEL, zl + self._slope * SENTINEL
+            s = (zl - _interp(xb, self._xe, self._ze).item()) / base
+            m = self.max_extrap_slope
+            slope = min(max(s, -m), m)
+        self._slope = slope
+        x[n], z[n] = xl + SENTINEL, zl + slope * SENTINEL
 
     def _reserve(self, n: int) -> None:
         cap = self._x.size
