@@ -1,8 +1,10 @@
 """Closed-loop throughput against a bare mj_step loop on the same scene, in one run.
 
 Both sides build the scene from scratch and step the same number of physics steps; the
-closed loop adds sensors with noise, the controller, logging at the control rate, health
-checks and the ground-truth metrics. Repeats alternate to share the machine's noise.
+closed loop adds sensors with noise, the fixed-speed controller, logging at the control
+rate, health checks and the ground-truth metrics (issue 2's figure: estimator off). A
+third column adds the SMAC estimator as an observer (the default of a run). Repeats
+alternate to share the machine's noise.
 
     python bench/bench_throughput.py [SCENARIO ...]
 """
@@ -34,7 +36,10 @@ def bare(scn: scenario.Scenario) -> float:
     return time.perf_counter() - start
 
 
-def closed(scn: scenario.Scenario) -> float:
+def closed(scn: scenario.Scenario, estimator: bool) -> float:
+    scn = scenario.replace(
+        scn, ["controller.type=fixed", f"controller.estimator={str(estimator).lower()}"]
+    )
     start = time.perf_counter()
     run(scn)
     return time.perf_counter() - start

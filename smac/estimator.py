@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from smac.geometry import RoverGeometry
-from smac.kinematics import back_relative, front_relative, side_sign
+from smac.kinematics import back_relative, front_relative
 from smac.localization import BeliefBatch, cell_log_likelihood_flat
 from smac.measurement import SIDES, Measurement
 from smac.profile import SENTINEL, TerrainProfile, _interp
@@ -208,21 +208,6 @@ class SmacEstimator:
         for st in self._state:
             st.mean = float(x0_middle)
         self._t: float | None = None
-        # constants of smac.kinematics.front_relative / back_relative (same arithmetic)
-        px, pz = geom.pivot
-        self._kin = (
-            geom.alpha0,
-            geom.l_front,
-            px,
-            pz,
-            geom.middle[0] - px,
-            geom.middle[1] - pz,
-            geom.rear_pivot[0],
-            geom.rear_pivot[1],
-            geom.back_dy,
-            geom.back_dz,
-        )
-        self._signs = tuple(side_sign(s) for s in SIDES)
         self._wz = np.zeros((len(SIDES), 2, 1))
         self._coef = np.zeros((len(SIDES), 1, 2))
         self._cf = -0.5 / p.sigma_front**2
@@ -251,26 +236,11 @@ class SmacEstimator:
         self._qfront = tuple(bat._q[k, 1, 1:] for k in range(len(SIDES)))
         assert all(np.shares_memory(v, bat._q) for v in self._qflat)
 
-    def _front(self, beta: float, phi: float) -> tuple[float, float]:
-        a0, lf = self._kin[0], self._kin[1]
-        a = beta + phi + a0
-        return lf * math.cos(a), lf * math.sin(a)
-
-    def _back(self, beta: float, phi: float, theta: float, s: float) -> tuple[float, float]:
-        _, _, px, pz, mx0, mz0, bx, rz, bdy, bdz = self._kin
-        c, si = math.cos(phi), math.sin(phi)
-        mx = px + c * mx0 - si * mz0
-        mz = pz + si * mx0 + c * mz0
-        bz = rz + s * bdy * math.sin(theta) + bdz * math.cos(theta)
-        ux, uz = bx - mx, bz - mz
-        cb, sb = math.cos(beta), math.sin(beta)
-        return cb * ux - sb * uz, sb * ux + cb * uz
-
     def update(self, meas: Measurement) -> Estimate:
         """Run motion update, sensor update and profiling for both sides."""
         bat, profs, states = self._batch, self.profiles, self._state
         (r, max_step, smin2, sm2, smiss, p_slip, edge, h, h2, fmargin) = self._hot
-        isfinite, sqrt, cos, sin = math.isfinite, math.sqrt, math.cos, math.sin
+        isfinite, sqrt = math.isfinite, math.sqrt
         t = float(meas.t)
         prev_t = self._t
         angles = meas.wheel_angle
@@ -307,15 +277,11 @@ class SmacEstimator:
             if st.angle is None and isfinite(encs[k]):
                 st.angle, st.pending, st.missing = encs[k], 0.0, 0
 
-        # 2. sensor geometry per side (smac.kinematics.front_relative / back_relative)
-        a0, lf, px, pz, mx0, mz0, bx, rz, bdy, bdz = self._kin
+        # 2. sensor geometry per side
+        geom = self.geom
         beta, bog = float(meas.pitch), meas.bogie
         theta = float(bog[2])
         beta_ok, theta_ok = isfinite(beta), isfinite(theta)
-        if beta_ok:
-            cb, sb = cos(beta), sin(beta)
-        if theta_ok:
-            sth, cth = sin(theta), cos(theta)
         terms = self._terms
         for k in (0, 1):
             st = states[k]
@@ -324,14 +290,10 @@ class SmacEstimator:
             back_term = front_term and theta_ok
             front = back = None
             if front_term:
-                a = beta + phi + a0
-                front = (lf * cos(a), lf * sin(a))
+                front = front_relative(geom, beta, phi)
                 st.angles = (beta, phi, theta if back_term else st.angles[2])
                 if back_term:
-                    c, si = cos(phi), sin(phi)
-                    ux = bx - (px + c * mx0 - si * mz0)
-                    uz = rz + self._signs[k] * bdy * sth + bdz * cth - (pz + si * mx0 + c * mz0)
-                    back = (cb * ux - sb * uz, sb * ux + cb * uz)
+                    back = back_relative(geom, beta, phi, theta, SIDES[k])
                 else:
                     st.counts[_BACK_SKIPPED] += 1
             else:
@@ -361,8 +323,8 @@ class SmacEstimator:
             else:
                 zm = float(prof.query(mean))
             b, f, th = st.angles
-            fdx, fdz = front if front_term else self._front(b, f)
-            bdx, bdz = back if back_term else self._back(b, f, th, self._signs[k])
+            fdx, fdz = front if front_term else front_relative(geom, b, f)
+            bdx, bdz = back if back_term else back_relative(geom, b, f, th, SIDES[k])
             if front_term:
                 prof.add(mean + fdx, zm + fdz)
             else:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,8 @@ class RoverGeometry:
       back_dz: height of the back wheel centres relative to the rear hinge, in the rear
         bogie frame (negative when they hang below it).
     The back wheel's x in the chassis frame equals ``rear_pivot[0]`` (the rear bogie only
-    rolls about x).
+    rolls about x). Derived lengths and angles are computed once (the estimator and the
+    controllers read them at every update).
     """
 
     wheel_radius: float
@@ -36,23 +38,23 @@ class RoverGeometry:
     back_dy: float
     back_dz: float
 
-    @property
+    @cached_property
     def l_front(self) -> float:
         """Middle-to-front wheel centre distance l_FB, m."""
         return math.dist(self.front, self.middle)
 
-    @property
+    @cached_property
     def alpha0(self) -> float:
         """Angle of the middle-to-front line relative to the chassis x axis at phi = 0, rad."""
         return math.atan2(self.front[1] - self.middle[1], self.front[0] - self.middle[0])
 
-    @property
+    @cached_property
     def l_back(self) -> float:
         """Middle-to-back wheel centre distance at zero angles, m."""
         back = (self.rear_pivot[0], self.rear_pivot[1] + self.back_dz)
         return math.dist(back, self.middle)
 
-    @property
+    @cached_property
     def length(self) -> float:
         """Rover length between front and back wheel centres along x at zero angles, m."""
         return self.front[0] - self.rear_pivot[0]
