@@ -145,7 +145,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rover-sim", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="rover-sim",
+        description="SMAC rover testbed: run scenarios in MuJoCo, compare controllers, "
+        "draw the paper's figures, track wheel markers in video.",
+        epilog="Shipped scenarios: "
+        + ", ".join(sorted(p.stem for p in _scenario_dir().glob("*.toml"))),
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="run one scenario in closed loop and write its outputs")
@@ -217,6 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="directory for the PNG files (default: the run directory)")
     p.set_defaults(func=cmd_plot)
     return parser
+
+
+def _scenario_dir() -> Path:
+    from rover_sim.scenario import SCENARIO_DIR
+
+    return SCENARIO_DIR
 
 
 def _cores() -> int:
