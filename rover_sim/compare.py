@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from rover_sim import outputs, scenario
 from rover_sim.simulation import check_start, rover_geometry
-from rover_sim.stats import Estimate, mean_ci, paired_difference
+from rover_sim.stats import Estimate, mean_ci, paired_difference, proportion_ci
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,7 @@ class Metric:
     fmt: str = "{:.3g}"
     scale: float = 1.0
     shown: str | None = None
+    proportion: bool = False  # a 0/1 outcome: Wilson interval instead of Student-t
 
     @property
     def heading(self) -> str:
@@ -66,7 +67,7 @@ METRICS = (
     Metric("slip_distance", "slip distance", "m", lambda s: s["slip_distance_m"]),
     Metric("energy", "energy", "J", lambda s: s["energy_J"]),
     Metric("traverse_time", "traverse time", "s", lambda s: s["traverse_time_s"]),
-    Metric("success", "success rate", "", lambda s: float(s["success"]), "{:.2f}"),
+    Metric("success", "success rate", "", lambda s: float(s["success"]), "{:.2f}", proportion=True),
     Metric("profile_rmse", "profile RMSE", "m", lambda s: s["profile_rmse_m"], **_MM, shown="mm"),
     Metric("loc_rmse", "localization RMSE", "m", lambda s: s["loc_rmse_m"], **_MM, shown="mm"),
 )
@@ -188,7 +189,10 @@ def aggregate(summaries: Iterable[dict], baseline: str = "fixed"):
     table, diffs = {}, {}
     for (name, controller), by_seed in groups.items():
         table[name, controller] = {
-            m.key: mean_ci([_value(s, m) for s in by_seed.values()]) for m in METRICS
+            m.key: (proportion_ci if m.proportion else mean_ci)(
+                [_value(s, m) for s in by_seed.values()]
+            )
+            for m in METRICS
         }
         base = groups.get((name, baseline))
         if controller == baseline or base is None:

@@ -53,6 +53,22 @@ def mean_ci(samples, level: float = LEVEL) -> Estimate:
     return Estimate(mean, mean - half, mean + half, n)
 
 
+def proportion_ci(outcomes, level: float = LEVEL) -> Estimate:
+    """Success rate of finite 0/1 outcomes with its Wilson score interval, which stays
+    within [0, 1] and does not collapse to zero width at 0 or 1 as a Student-t one does."""
+    x = np.asarray(outcomes, dtype=float)
+    x = x[np.isfinite(x)]
+    n = len(x)
+    if n == 0:
+        return Estimate(np.nan, np.nan, np.nan, 0)
+    p = float(x.mean())
+    z = float(stats.norm.ppf(0.5 + level / 2))
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return Estimate(p, float(centre - half), float(centre + half), n)
+
+
 def paired_difference(a, b, level: float = LEVEL) -> Estimate:
     """Mean of a - b over pairs where both are finite, with its confidence interval."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)

@@ -11,6 +11,7 @@ measures and whether it reproduced. Every criterion is stated before the number 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 from pathlib import Path
@@ -198,10 +199,18 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--jobs", type=int, default=_cores())
     parser.add_argument("--out", default=str(ROOT / "out" / "reproduction"))
+    parser.add_argument(
+        "--reuse", action="store_true", help="rewrite the report from the sweep already in --out"
+    )
     args = parser.parse_args()
     out = Path(args.out)
-    jobs = compare.plan(SCENARIOS, CONTROLLERS, args.seeds, out)
-    summaries = compare.execute(jobs, args.jobs)
+    if args.reuse:
+        summaries = json.loads((out / "summaries.json").read_text())
+        args.seeds = len({s["seed"] for s in summaries})
+    else:
+        summaries = compare.execute(
+            compare.plan(SCENARIOS, CONTROLLERS, args.seeds, out), args.jobs
+        )
     table, diffs = compare.aggregate(summaries)
     compare.write_tables(summaries, out)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rover_sim.stats import mean_ci, paired_difference
+from rover_sim.stats import mean_ci, paired_difference, proportion_ci
 
 
 def test_mean_ci_matches_textbook_value():
@@ -35,3 +35,12 @@ def test_paired_difference_removes_shared_noise():
     d = paired_difference(a, b)
     assert d.lo > 0.8 and d.hi < 1.2 and d.significant
     assert not (mean_ci(a).lo > mean_ci(b).hi)  # unpaired intervals overlap
+
+
+def test_wilson_interval_for_success_rates():
+    # 9 of 10: Wilson 95 % interval [0.596, 0.982] (textbook value)
+    e = proportion_ci([1] * 9 + [0])
+    assert e.mean == pytest.approx(0.9)
+    assert (e.lo, e.hi) == pytest.approx((0.5958, 0.9821), abs=1e-3)
+    all_ok = proportion_ci([1] * 10)
+    assert all_ok.hi == pytest.approx(1.0) and all_ok.lo == pytest.approx(0.7225, abs=1e-3)
