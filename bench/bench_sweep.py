@@ -2,7 +2,8 @@
 
     python bench/bench_sweep.py [--seeds 2] [--jobs 2]
 
-Default: every shipped scenario x (fixed, smac, oracle) x 2 seeds = 42 runs.
+Default: every shipped scenario x (fixed, smac, oracle) x 2 seeds = 42 runs, timed in the
+order serial, parallel, parallel, serial so that a drift in the machine's load cancels.
 """
 
 from __future__ import annotations
