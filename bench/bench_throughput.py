@@ -46,16 +46,23 @@ def closed(scn: scenario.Scenario, estimator: bool) -> float:
 
 
 def main(names: list[str], repeats: int = 5) -> None:
-    print("| scenario | bare mj_step (s) | closed loop (s) | ratio | real-time factor |")
-    print("|---|---|---|---|---|")
+    print(
+        "| scenario | bare mj_step (s) | closed loop (s) | ratio | real-time factor "
+        "| + estimator (s) | ratio | real-time factor |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for name in names:
         scn = scenario.load(name)
-        t_bare, t_closed = [], []
+        t_bare, t_closed, t_est = [], [], []
         for _ in range(repeats):
             t_bare.append(bare(scn))
-            t_closed.append(closed(scn))
-        b, c = statistics.median(t_bare), statistics.median(t_closed)
-        print(f"| {name} | {b:.3f} | {c:.3f} | {b / c:.2f} | {scn.duration / c:.0f} |")
+            t_closed.append(closed(scn, estimator=False))
+            t_est.append(closed(scn, estimator=True))
+        b, c, e = (statistics.median(t) for t in (t_bare, t_closed, t_est))
+        print(
+            f"| {name} | {b:.3f} | {c:.3f} | {b / c:.2f} | {scn.duration / c:.0f} "
+            f"| {e:.3f} | {b / e:.2f} | {scn.duration / e:.0f} |"
+        )
 
 
 if __name__ == "__main__":
