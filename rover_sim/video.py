@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import queue
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from fractions import Fraction
 from pathlib import Path
 
@@ -213,16 +214,29 @@ def render_video(
             if out_path
             else None
         )
+
+        def process(f: int, k: int, frame: np.ndarray) -> None:
+            pixels, paths[f] = tracker.track(frame)
+            if writer:
+                overlay.draw(frame, pixels, t[k], _profile_at(log, k))
+                writer.write(frame)
+
+        # Two stages, one frame apart: this thread renders frame f + 1 while a worker
+        # tracks, draws and queues frame f (OpenCV and MuJoCo's renderer release the GIL).
+        # One worker, waited for before the next submit, keeps the frames in order.
         try:
             bar = tqdm(
                 samples, disable=not progress, unit="frame", desc="video" if writer else "tracking"
             )
-            for f, k in enumerate(bar):
-                frame = renderer.render(log["qpos"][k])
-                pixels, paths[f] = tracker.track(frame)
-                if writer:
-                    overlay.draw(frame, pixels, t[k], _profile_at(log, k))
-                    writer.write(frame)
+            with ThreadPoolExecutor(max_workers=1) as stage:
+                pending = None
+                for f, k in enumerate(bar):
+                    frame = renderer.render(log["qpos"][k])
+                    if pending is not None:
+                        pending.result()
+                    pending = stage.submit(process, f, k, frame)
+                if pending is not None:
+                    pending.result()
         finally:
             if writer:
                 writer.close()
