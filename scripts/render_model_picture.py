@@ -1,6 +1,6 @@
 """Render the rover's picture for its model folder (models/crabli/crabli.png).
 
-    python scripts/render_model_picture.py
+python scripts/render_model_picture.py
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ import numpy as np
 
 from smac.geometry import RoverGeometry
 from smac.kinematics import back_relative, front_relative
-from smac.localization import BeliefBatch, cell_log_likelihood_flat
+from smac.localization import BeliefBatch, cell_log_likelihood
 from smac.measurement import SIDES, Measurement
 from smac.profile import SENTINEL, TerrainProfile, _interp
 
@@ -388,7 +388,7 @@ class SmacEstimator:
             else:
                 zs.append(prof.query(q[k]).ravel())
             cut.append(int(self._qfront[k].searchsorted(x_last - fmargin, "right")))
-        ll = cell_log_likelihood_flat(zs, wz, coef, cut, bat._ll)
+        ll = cell_log_likelihood(zs, wz, coef, cut, bat._ll)
         oks, moments = bat.sensor_update(ll[:, 0], active)
         states = self._state
         for k, good in zip(active, oks, strict=True):

@@ -301,55 +301,20 @@ class _LLWork:
 _LL_WORK: dict[tuple[int, int], _LLWork] = {}
 
 
-def cell_log_likelihood(
-    z: np.ndarray, wz: np.ndarray, coef: np.ndarray, front_cells, out: np.ndarray | None = None
-) -> np.ndarray:
+def cell_log_likelihood(zs, wz: np.ndarray, coef: np.ndarray, front_cells, out):
     """Batched cell-edge form of :func:`log_likelihood` for R rows (sides) at once.
 
-    ``z`` (R, 3, n+1) (or R arrays (3, n+1)): profile heights at the n+1 cell edges of
-    the middle wheel, and at
-    the same edges shifted by the front and by the back wheel offset; ``wz`` (R, 2): the
-    measured dz of the front and back wheel centres; ``coef`` (R, 2): ``-0.5 / sigma**2``
-    of the front and back term (0 skips a term); ``front_cells`` (R,): the front term
-    counts only in the first that many cells. Returns the (R, n) log-likelihood.
+    ``zs``: R flat (3*(n+1),) arrays, the profile heights at the n+1 cell edges of the
+    middle wheel, then at the same edges shifted by the front and by the back wheel
+    offset; ``wz`` (R, 2, 1): the measured dz of the front and back wheel centres;
+    ``coef`` (R, 1, 2): ``-0.5 / sigma**2`` of the front and back term (0 skips a term);
+    ``front_cells`` (R,): the front term counts only in the first that many cells;
+    ``out`` (R, 1, n) receives the log-likelihood and is returned.
 
     The smallest squared gap within a cell is min(lo^2, hi^2) if lo and hi have the same
     sign, else 0; since min(lo^2, hi^2) <= lo*hi in the first case it is
     ``minimum(min(lo^2, hi^2), maximum(lo*hi, 0))``.
     """
-    if isinstance(z, np.ndarray):
-        r, _, m = z.shape
-    else:
-        r, m = len(z), z[0].shape[1]
-    w = _LL_WORK.get((r, m))
-    if w is None:
-        w = _LL_WORK[(r, m)] = _LLWork(r, m)
-    if isinstance(z, np.ndarray):
-        np.subtract(z[:, 1:], z[:, :1], out=w.gap)
-    else:
-        for zk, gk in zip(z, w.gap_rows, strict=True):
-            np.subtract(zk[1:], zk[:1], out=gk)
-    np.subtract(w.gap, wz if wz.ndim == 3 else wz[:, :, None], out=w.gap)
-    np.multiply(w.pair_a, w.pair_b, out=w.prod)  # squares, and lo*hi
-    np.maximum(w.lohi, w.zeros, out=w.lohi)
-    np.minimum(w.sq_lo, w.sq_hi, out=w.e2)
-    np.minimum(w.e2, w.lohi, out=w.lohi)
-    cells = w.cells
-    for k in range(r):
-        c = int(front_cells[k])
-        if c < m - 1:
-            cells[k, 0, max(c, 0) :] = 0.0
-    if out is None:
-        out = np.empty((r, 1, m - 1))
-    np.matmul(coef if coef.ndim == 3 else coef[:, None, :], cells, out=out)
-    return out[:, 0, :]
-
-
-def cell_log_likelihood_flat(zs, wz: np.ndarray, coef: np.ndarray, front_cells, out):
-    """:func:`cell_log_likelihood` for a list of R flat (3*(n+1),) height arrays (the
-    rows middle, front, back of each side back to back), ``wz`` (R, 2, 1), ``coef``
-    (R, 1, 2) and ``out`` (R, 1, n): the same operations without the argument
-    dispatch. Returns ``out``."""
     r, m = len(zs), out.shape[2] + 1
     w = _LL_WORK.get((r, m))
     if w is None:

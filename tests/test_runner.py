@@ -80,7 +80,9 @@ def test_seed_changes_sensor_noise_and_start(result):
 
 def test_energy_is_positive_motor_work(result):
     power = np.maximum(result.log["torque"] * result.log["wheel_speed"], 0).sum(axis=1)
-    np.testing.assert_allclose(result.log["power"], result.log["torque"] * result.log["wheel_speed"])
+    np.testing.assert_allclose(
+        result.log["power"], result.log["torque"] * result.log["wheel_speed"]
+    )
     assert result.summary["energy_J"] == pytest.approx(power.sum() * 0.02)
     assert result.summary["energy_J"] > 0
 

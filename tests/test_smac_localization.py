@@ -214,7 +214,14 @@ def test_cell_log_likelihood_matches_log_likelihood(seed):
         coef.append((-0.5 / 4e-3**2, -0.5 / 5e-3**2 if b else 0.0))
         cut.append(int(np.searchsorted(edges[1:] + f[0], until, "right")))
         refs.append(log_likelihood(x, prof.query, f, b, 4e-3, 5e-3, until, 2e-3))
-    ll = cell_log_likelihood(np.array(rows), np.array(wz), np.array(coef), cut)
+    out = np.empty((2, 1, x.size))
+    ll = cell_log_likelihood(
+        [row.ravel() for row in rows],
+        np.array(wz)[:, :, None],
+        np.array(coef)[:, None, :],
+        cut,
+        out,
+    )[:, 0]
     assert np.allclose(ll, np.array(refs), rtol=1e-9, atol=1e-9)
 
 
