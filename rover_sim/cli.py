@@ -159,13 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", help="controller type (overrides controller.type)")
     p.add_argument("--seed", type=int, help="run seed (sensor noise, stones)")
     p.add_argument("--out", help="output directory (default runs/<name>_<controller>_seed<seed>)")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario value, e.g. terrain.height=0.1 (repeatable)",
-    )
+    _add_set(p, "override a scenario value, e.g. terrain.height=0.1 (repeatable)")
     p.add_argument(
         "--video",
         action="store_true",
@@ -198,13 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs", type=int, default=_cores(), help="worker processes (default: all cores)"
     )
     p.add_argument("--out", default="runs/compare", help="output directory")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a value in every scenario (repeatable)",
-    )
+    _add_set(p, "override a value in every scenario (repeatable)")
     p.add_argument(
         "--video",
         action="store_true",
@@ -223,6 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="directory for the PNG files (default: the run directory)")
     p.set_defaults(func=cmd_plot)
     return parser
+
+
+def _add_set(parser: argparse.ArgumentParser, text: str) -> None:
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=text)
 
 
 def _scenario_dir() -> Path:

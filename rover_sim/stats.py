@@ -39,10 +39,14 @@ class Estimate:
         return bool(np.isfinite(self.lo) and (self.lo > 0 or self.hi < 0))
 
 
+def _finite(values) -> np.ndarray:
+    x = np.asarray(values, dtype=float)
+    return x[np.isfinite(x)]
+
+
 def mean_ci(samples, level: float = LEVEL) -> Estimate:
     """Mean and two-sided Student-t confidence interval of the finite samples."""
-    x = np.asarray(samples, dtype=float)
-    x = x[np.isfinite(x)]
+    x = _finite(samples)
     n = len(x)
     if n == 0:
         return Estimate(np.nan, np.nan, np.nan, 0)
@@ -56,8 +60,7 @@ def mean_ci(samples, level: float = LEVEL) -> Estimate:
 def proportion_ci(outcomes, level: float = LEVEL) -> Estimate:
     """Success rate of finite 0/1 outcomes with its Wilson score interval, which stays
     within [0, 1] and does not collapse to zero width at 0 or 1 as a Student-t one does."""
-    x = np.asarray(outcomes, dtype=float)
-    x = x[np.isfinite(x)]
+    x = _finite(outcomes)
     n = len(x)
     if n == 0:
         return Estimate(np.nan, np.nan, np.nan, 0)
