@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -33,19 +34,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rover_sim import outputs
     from rover_sim.runner import run
 
+    from rover_sim.simulation import check_start, rover_geometry
+
     scn = _load(args)
-    out = Path(args.out or Path("runs") / f"{scn.name}_{scn.controller.type}_seed{scn.seed}")
+    check_start(scn, rover_geometry())  # all input checked before anything is written
+    out = _out_dir(args.out or Path("runs") / f"{scn.name}_{scn.controller.type}_seed{scn.seed}")
     result = run(scn, progress=True)
     if args.video or args.track:
-        from rover_sim import metrics, video
+        from rover_sim import video
 
-        optical = video.render_and_track(
-            result.scenario, result.log, out, video=args.video, progress=True
-        )
-        result.log |= optical["log"]
-        result.summary |= optical["summary"]
-        if "profile_z" in result.log:
-            result.summary["profile_rmse_tracked_m"] = metrics.tracked_profile_rmse(result.log)
+        video.add_optical(result, out, video=args.video, progress=True)
     outputs.write_run(result, out)
     s = result.summary
     print(
@@ -58,8 +56,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"tracking error against the simulator: RMS {1000 * s['tracking_rmse_m']:.2f} mm, "
             f"max {1000 * s['tracking_max_m']:.2f} mm, {s['tracking_missing']} wheel-frames missing"
         )
-    extra = ", video.mp4" if args.video else ""
-    print(f"wrote {out}/summary.json, log.npz, scenario.toml{extra}")
+    optical = ", tracked.csv, calibration.json" if args.video or args.track else ""
+    optical += ", video.mp4" if args.video else ""
+    print(f"wrote {out}/summary.json, log.npz, scenario.toml{optical}")
     return 0
 
 
@@ -72,13 +71,26 @@ def cmd_track(args: argparse.Namespace) -> int:
             raise UsageError(f"{path}: no such file")
     try:
         calibration = Calibration.load(args.calibration)
-    except (ValueError, KeyError) as err:
-        raise UsageError(f"{args.calibration}: not a calibration file ({err})") from None
-    times, paths, missing = video.track_video(args.video, calibration)
+    except (ValueError, KeyError, TypeError) as err:
+        raise UsageError(f"{args.calibration}: not a calibration file ({err!r})") from None
+    try:
+        times, paths, missing = video.track_video(args.video, calibration)
+    except OSError as err:
+        raise UsageError(f"{args.video}: cannot read the video ({err})") from None
     out = Path(args.out or Path(args.video).with_suffix(".tracked.csv"))
     video.write_tracked_csv(out, times, paths)
     print(f"tracked {len(times)} frames, {missing} wheel-frames missing; wrote {out}")
     return 0
+
+
+def _out_dir(path: str | Path) -> Path:
+    """The output directory, created now: a bad --out must fail before a long run."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"--out {out}: cannot make the directory ({err.strerror})") from None
+    return out
 
 
 def _run_dir(path: str) -> Path:
@@ -93,7 +105,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from rover_sim import outputs, plots, scenario
 
     run = _run_dir(args.run_dir)
-    log = outputs.read_log(run)
+    try:
+        log = outputs.read_log(run)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise UsageError(f"{run}/log.npz: unreadable ({err})") from None
     scn = scenario.load(run / "scenario.toml")
     out = Path(args.out or run)
     if args.figure == "belief":
@@ -118,7 +133,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise UsageError(f"--controllers: unknown {unknown}; allowed: {', '.join(CONTROLLERS)}")
     if args.seeds < 1 or args.jobs < 1:
         raise UsageError("--seeds and --jobs must be at least 1")
-    out = Path(args.out)
+    out = _out_dir(args.out)
     jobs = compare.plan(args.scenarios, controllers, args.seeds, out, args.set, args.video)
     summaries = compare.execute(jobs, args.jobs)
     paths = compare.write_tables(summaries, out, baseline=controllers[0])

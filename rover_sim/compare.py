@@ -109,9 +109,7 @@ def _run_job(job: Job) -> dict:
     if job.video:
         from rover_sim import video
 
-        optical = video.render_and_track(result.scenario, result.log, out, video=True)
-        result.log |= optical["log"]
-        result.summary |= optical["summary"]
+        video.add_optical(result, out, video=True)
     if job.keep_log:
         outputs.write_run(result, out)
     else:
@@ -174,8 +172,8 @@ def execute(jobs: Sequence[Job], workers: int, progress: bool = True) -> list[di
 
 
 def _value(summary: dict, metric: Metric) -> float:
-    if "error" in summary:
-        return float("nan")
+    if "error" in summary:  # an unstable run: no figures, but it did not succeed
+        return 0.0 if metric.key == "success" else float("nan")
     value = metric.get(summary)
     return float("nan") if value is None else float(value)
 

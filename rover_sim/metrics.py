@@ -75,6 +75,12 @@ def rms(a) -> float | None:
     return float(np.sqrt(np.mean(a * a))) if a.size else None
 
 
+def max_abs(a) -> float | None:
+    """Largest absolute finite value; None if there are none."""
+    a = np.asarray(a)[np.isfinite(a)]
+    return float(np.abs(a).max()) if a.size else None
+
+
 def profile_errors(log: dict, side: int, front: np.ndarray, height) -> np.ndarray:
     """Profiled minus reference wheel-centre height at the profile's x, over the x range
     the front wheel covered (``front``: its (T, 2) reference track); ``height(x)`` is the
@@ -119,5 +125,5 @@ def estimator_errors(log: dict, path: WheelCentrePath) -> dict:
         },
         "loc_rmse_m": rms(loc),
         "loc_rmse_by_side_m": [rms(loc[:, 0]), rms(loc[:, 1])],
-        "loc_max_abs_m": float(np.nanmax(np.abs(loc))),
+        "loc_max_abs_m": max_abs(loc),
     }

@@ -272,12 +272,17 @@ def _build(cls: type, table: Any, where: str, section: str, skip: tuple[str, ...
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as err:
+        key, sep, rest = str(err).partition(": ")
+        if sep and key in fields:  # the dataclass named the field at fault
+            raise ScenarioError(f"{where}: {section}.{key}: {rest}") from None
         raise ScenarioError(f"{where}: {section}: {err}") from None
 
 
 def _build_terrain(table: Any, where: str) -> Terrain:
     if not isinstance(table, dict):
         raise ScenarioError(f"{where}: terrain: expected a table, got {table!r}")
+    if table and "type" not in table:
+        raise ScenarioError(f"{where}: terrain.type: missing; allowed: {', '.join(TERRAINS)}")
     kind = table.get("type", "flat")
     if kind not in TERRAINS:
         raise ScenarioError(
@@ -316,6 +321,8 @@ def resolve_path(name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
     if path.is_file():
         return path
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a directory, not a scenario file")
     shipped = SCENARIO_DIR / f"{name_or_path}.toml"
     if shipped.is_file():
         return shipped
@@ -341,6 +348,11 @@ def apply_overrides(raw: dict, overrides: typing.Iterable[str]) -> dict:
     raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
     for text in overrides:
         keys, value = parse_override(text)
+        terrain = raw.get("terrain")
+        if keys == ["terrain", "type"] and isinstance(terrain, dict) and value in TERRAINS:
+            if terrain.get("type") != value:  # a new terrain type: the old one's keys go
+                names = {f.name for f in dataclasses.fields(TERRAINS[value])}
+                raw["terrain"] = {k: v for k, v in terrain.items() if k in names}
         table = raw
         for k in keys[:-1]:
             sub = table.setdefault(k, {})
@@ -360,6 +372,8 @@ def load(name_or_path: str | Path, overrides: typing.Iterable[str] = ()) -> Scen
         raise ScenarioError(f"{path}: not valid TOML: {err}") from None
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read: {err.strerror}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text (UTF-8) file") from None
     raw = apply_overrides(raw, overrides)
     raw.setdefault("name", path.stem)
     return from_dict(raw, str(path))

@@ -8,7 +8,6 @@ wheel-centre path (:class:`WheelCentrePath`), so the two cannot disagree.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -53,7 +52,8 @@ class Terrain:
 
 @dataclass(frozen=True)
 class FlatTerrain(Terrain):
-    """Flat ground; ``x`` is the finish line the back wheels must cross."""
+    """Flat ground; ``x`` is the finish line: the run succeeds when the back wheel centres
+    are a wheel radius past it (as past any obstacle's end)."""
 
     type: ClassVar[str] = "flat"
 
@@ -159,13 +159,13 @@ class ProfileTerrain(Terrain):
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
-            raise ValueError("must be a list of at least 2 [x, z] pairs")
+            raise ValueError("points: must be a list of at least 2 [x, z] pairs")
         if not np.all(np.isfinite(pts)):
-            raise ValueError("must hold finite numbers")
+            raise ValueError("points: must hold finite numbers")
         if np.any(np.diff(pts[:, 0]) < 0):
-            raise ValueError("x must not decrease from one point to the next")
+            raise ValueError("points: x must not decrease from one point to the next")
         if np.any(np.abs(pts[:, 1]) > 1.0):
-            raise ValueError("heights must lie within [-1, 1] m")
+            raise ValueError("points: heights must lie within [-1, 1] m")
 
     def ground_points(self, seed: int = 0) -> np.ndarray:
         return np.asarray(self.points, dtype=float)
@@ -182,10 +182,6 @@ TERRAINS: dict[str, type[Terrain]] = {
         ProfileTerrain,
     )
 }
-
-
-def terrain_fields(cls: type[Terrain]) -> dict[str, dataclasses.Field]:
-    return {f.name: f for f in dataclasses.fields(cls)}
 
 
 class WheelCentrePath:

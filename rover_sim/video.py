@@ -305,3 +305,16 @@ def render_and_track(
             "tracking_missing": missing_count(paths),
         },
     }
+
+
+def add_optical(result, out_dir: str | Path, video: bool = True, progress: bool = False) -> None:
+    """Render and track a finished run (:func:`render_and_track`) and merge the optical
+    ground truth into its log and summary, with the paper's profile error against the
+    tracked path when the estimator ran."""
+    from rover_sim import metrics
+
+    optical = render_and_track(result.scenario, result.log, out_dir, video=video, progress=progress)
+    result.log |= optical["log"]
+    result.summary |= optical["summary"]
+    if "profile_z" in result.log:
+        result.summary["profile_rmse_tracked_m"] = metrics.tracked_profile_rmse(result.log)

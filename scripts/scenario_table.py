@@ -18,7 +18,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from rover_sim import metrics, scenario, video  # noqa: E402
+from rover_sim import scenario, video  # noqa: E402
 from rover_sim.runner import run  # noqa: E402
 
 COLUMNS = [
@@ -67,10 +67,7 @@ def main() -> None:
         result = run(scn, seed=args.seed)
         if args.track:
             with tempfile.TemporaryDirectory() as tmp:
-                optical = video.render_and_track(result.scenario, result.log, tmp, video=False)
-            result.log |= optical["log"]
-            result.summary |= optical["summary"]
-            result.summary["profile_rmse_tracked_m"] = metrics.tracked_profile_rmse(result.log)
+                video.add_optical(result, tmp, video=False)
         cells = [name]
         for key, _, fmt, *scale in columns:
             value = result.summary.get(key)

@@ -57,3 +57,40 @@ def test_rover_put_down_on_the_obstacle_is_bad_input(tmp_path):
     p = cli("run", "step_carpet", "--set", "terrain.x=0.2", "--out", str(tmp_path / "o"))
     assert p.returncode == 2 and "is not flat" in p.stderr and "terrain.x" in p.stderr
     assert not (tmp_path / "o").exists()
+
+
+def _one_line_exit_2(p):
+    assert p.returncode == 2, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+    return p.stderr
+
+
+def test_unreadable_inputs_are_one_line_exit_2(tmp_path):
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe\x00 not toml")
+    assert "not a text (UTF-8) file" in _one_line_exit_2(cli("run", str(binary)))
+    assert "is a directory" in _one_line_exit_2(cli("run", str(tmp_path)))
+    untyped = tmp_path / "untyped.toml"
+    untyped.write_text("[terrain]\nx = 0.5\n")
+    assert "terrain.type: missing" in _one_line_exit_2(cli("run", str(untyped)))
+    a_file = tmp_path / "taken"
+    a_file.write_text("")
+    assert "--out" in _one_line_exit_2(cli("run", "step_carpet", "--out", str(a_file)))
+    video, calibration = tmp_path / "v.mp4", tmp_path / "c.json"
+    video.write_text("not a video")
+    calibration.write_text("[1]")
+    assert "not a calibration file" in _one_line_exit_2(
+        cli("track", str(video), "--calibration", str(calibration))
+    )
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.toml").write_text('name = "x"\n')
+    (run / "log.npz").write_text("truncated")
+    assert "log.npz: unreadable" in _one_line_exit_2(cli("plot", "run", str(run)))
+
+
+def test_set_terrain_type_replaces_the_terrain():
+    from rover_sim import scenario
+
+    s = scenario.load("step_carpet", ["terrain.type=hill", "terrain.length=0.3", "terrain.x=0.6"])
+    assert (s.terrain.type, s.terrain.length, s.terrain.x) == ("hill", 0.3, 0.6)
