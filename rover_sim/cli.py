@@ -33,7 +33,6 @@ def _load(args: argparse.Namespace):
 def cmd_run(args: argparse.Namespace) -> int:
     from rover_sim import outputs
     from rover_sim.runner import run
-
     from rover_sim.simulation import check_start, rover_geometry
 
     scn = _load(args)

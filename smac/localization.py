@@ -16,8 +16,6 @@ import math
 
 import numpy as np
 
-_SQRT2 = math.sqrt(2.0)
-
 try:  # the compiled kernel of np.correlate(a, v, "valid"), without the Python wrapper
     from numpy._core.multiarray import correlate as _correlate
 except ImportError:  # pragma: no cover
@@ -510,14 +508,6 @@ class BeliefBatch:
                 dst[r, 2 : w + 2] = predict(v, km, n0)
             self.origins[r] += d
         self._prev, self._cur = old, new
-
-    def query_points(self, offsets) -> np.ndarray:
-        """(R, 3, cells+1) x of the cell edges, plus each row's (0, front dx, back dx)."""
-        qo = self._qoff
-        for r, (f, b) in enumerate(offsets):
-            o = self.origins[r]
-            qo[r, 0, 0], qo[r, 1, 0], qo[r, 2, 0] = o, o + f, o + b
-        return np.add(self.edges, qo, out=self._q)
 
     def update(self, lik: np.ndarray, rows) -> list[bool]:
         """Sensor update of the given rows with the (R, cells) likelihood (rows not

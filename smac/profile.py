@@ -9,7 +9,7 @@ new vertex. A jump of at least ``resolution`` between two consecutive points (th
 wheel hitting a sharp step) also keeps the last point before it as a vertex, so the
 corner is not cut. A point more than half a resolution *behind* the last vertex (the estimate
 moved back) refines the height of the vertex nearest to it by a running mean
-(``measured`` counts the points per vertex; 0 = the flat start assumption, replaced by
+(a count of the points per vertex is kept; 0 = the flat start assumption, replaced by
 the first measurement). The initial flat part has one vertex per ``resolution`` in x.
 Vertices live in a preallocated array that doubles when full: the track length is
 unbounded and a query costs a binary search (O(log N)). :meth:`on_grid` resamples the
@@ -81,11 +81,6 @@ class TerrainProfile:
         return self._x[: self._n], self._z[: self._n]
 
     @property
-    def measured(self) -> np.ndarray:
-        """Per cell, how many points were averaged into it (0: assumed or interpolated)."""
-        return self._count[: self._n]
-
-    @property
     def x_last(self) -> float:
         """x of the last known vertex, m."""
         return self._last[0]
@@ -152,11 +147,6 @@ class TerrainProfile:
         the extrapolation line (views, do not modify): plain linear interpolation on them
         equals :meth:`query` up to rounding for x < x_last + SENTINEL."""
         return self._xe, self._ze
-
-    def query_fast(self, x):
-        """:meth:`query` by one interpolation on :attr:`extended` (float64 x, scalar or
-        array, below ``x_last + SENTINEL``)."""
-        return _interp(x, self._xe, self._ze)
 
     def slope(self, x: float) -> float:
         """dz/dx at ``x`` by a central secant over one cell, extrapolation slope ahead."""

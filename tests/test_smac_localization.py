@@ -250,11 +250,11 @@ def test_belief_batch_follows_grid_belief():
             assert np.allclose(bat.rows[k].grid, g.grid)
 
 
-def test_profile_query_fast_matches_query():
+def test_interpolating_the_extended_profile_matches_query():
     rng = np.random.default_rng(5)
     prof = random_profile(rng)
     x = np.linspace(prof.origin - 0.5, prof.x_last + 2.0, 4001)
-    assert np.allclose(prof.query_fast(x), prof.query(x), rtol=0, atol=1e-12)
+    assert np.allclose(np.interp(x, *prof.extended), prof.query(x), rtol=0, atol=1e-12)
     xs = float(rng.uniform(prof.x_last - 0.1, prof.x_last + 0.1))
     h = 0.5 * prof.resolution
     za, zb = prof.query(np.array([xs - h, xs + h]))
