@@ -41,7 +41,13 @@ def traverse(log: dict, span: tuple[float, float], r: float) -> float | None:
 
 def summarize(log: dict, path: WheelCentrePath, span: tuple[float, float], dt: float) -> dict:
     """The ground-truth part of summary.json; estimator and tracking figures are added by
-    their own stages."""
+    their own stages.
+
+    Integrals (slip distance, energy) are rectangle sums over the control-rate samples.
+    The torque of a sample is the motor's over the last physics step before its instant
+    (acceleration-stage sensor), one physics step (2 ms) before the wheel rate it is
+    multiplied with.
+    """
     v_s = log["slip_velocity"]
     abs_slip = np.abs(v_s)
     per_wheel = abs_slip.sum(axis=0) * dt

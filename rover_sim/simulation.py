@@ -35,6 +35,14 @@ def pitch_from_quat(quat: np.ndarray) -> np.ndarray:
     return np.arctan2(fz, np.hypot(fx, fy))
 
 
+def element_id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    """The id of a named model element; KeyError naming it if the model lacks it."""
+    i = mujoco.mj_name2id(model, kind, name)
+    if i < 0:
+        raise KeyError(f"the model has no {kind.name.removeprefix('mjOBJ_').lower()} {name!r}")
+    return i
+
+
 def read_geometry(model: mujoco.MjModel, prefix: str = "") -> RoverGeometry:
     """Side-plane geometry of the rover read off a compiled model at zero joint angles,
     in the chassis frame (``prefix``: the rover's names prefix in that model)."""
@@ -42,12 +50,7 @@ def read_geometry(model: mujoco.MjModel, prefix: str = "") -> RoverGeometry:
     mujoco.mj_kinematics(model, d)
 
     def find(kind: mujoco.mjtObj, name: str) -> int:
-        i = mujoco.mj_name2id(model, kind, prefix + name)
-        if i < 0:
-            raise KeyError(
-                f"the model has no {kind.name.removeprefix('mjOBJ_').lower()} {prefix + name!r}"
-            )
-        return i
+        return element_id(model, kind, prefix + name)
 
     chassis = find(_OBJ.mjOBJ_BODY, names.CHASSIS)
     origin, rot = d.xpos[chassis], d.xmat[chassis].reshape(3, 3)
@@ -134,10 +137,7 @@ class Simulation:
         self.reset()
 
     def _id(self, kind: mujoco.mjtObj, name: str) -> int:
-        i = mujoco.mj_name2id(self.model, kind, name)
-        if i < 0:
-            raise KeyError(f"the scene has no {kind.name.removeprefix('mjOBJ_').lower()} {name!r}")
-        return i
+        return element_id(self.model, kind, name)
 
     def _sensor(self, sensor_names) -> np.ndarray:
         m = self.model

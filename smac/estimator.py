@@ -172,9 +172,9 @@ class _SideState:
 
 
 class SmacEstimator:
-    """Per-side SMAC estimator. Attributes: ``beliefs`` (left, right) views with the
-    :class:`GridBelief` read interface (``.grid``, ``.values``) of one batched
-    :class:`BeliefBatch` (both sides are updated by the same numpy calls),
+    """Per-side SMAC estimator. Attributes: ``beliefs`` (left, right) read-only views
+    (``.grid``, ``.values``) of one :class:`BeliefBatch` (both sides are updated by the
+    same numpy calls),
     ``profiles`` (left, right) :class:`TerrainProfile`."""
 
     def __init__(

@@ -1,7 +1,8 @@
 """Rover geometry as the estimator and controller need it, in the chassis frame.
 
 The chassis frame has x forward and z up; its origin is the chassis body origin. Every
-value is filled from the compiled MJCF by the simulator (``rover_sim.model``); nothing in
+value is filled from the compiled MJCF by the simulator
+(``rover_sim.simulation.read_geometry``); nothing in
 ``smac`` carries copied dimensions.
 """
 

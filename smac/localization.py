@@ -1,7 +1,11 @@
 """1-D grid Markov localization of a middle wheel's x (paper eqs 5-8).
 
 The belief is a vector of probability masses on the cells ``origin + i*dx`` of a window
-that follows the wheel. Pure functions do the maths; :class:`GridBelief` holds the state.
+that follows the wheel. Small pure functions state the maths (:func:`motion_kernel`,
+:func:`predict`, :func:`log_likelihood`, :func:`update`) and :class:`GridBelief` is the
+plain one-side filter built from them: they are the readable reference that the tests
+check against brute force. :class:`BeliefBatch` runs both sides of the estimator in one
+(2, W) array with the same arithmetic, checked against :class:`GridBelief`.
 
 Motion is split in two so the grid adds no numerical diffusion: the window origin moves by
 the nominal displacement ``d`` exactly (sub-cell), and the belief is convolved with the
