@@ -214,7 +214,6 @@ class SmacEstimator:
         self._cb = -0.5 / p.sigma_back**2
         self._recenter_tol = p.recenter_fraction * self.beliefs[0].width
         # hot-path constants and scratch (same arithmetic as the plain expressions)
-        h = 0.5 * p.profile_resolution
         self._hot = (
             geom.wheel_radius,
             p.max_step,
@@ -223,12 +222,10 @@ class SmacEstimator:
             p.sigma_encoder_missing,
             p.p_slip,
             p.slip_edge,
-            h,
-            2.0 * h,
             p.front_margin,
         )
         self._ds, self._sigmas, self._terms = [0.0, 0.0], [0.0, 0.0], [None, None]
-        self._pair, self._bnd = np.empty(2), np.empty(2)
+        self._bnd = np.empty(2)
         self._coef_terms = [None, None]  # (front_term, back_term) that _coef holds
         bat = self._batch
         self._e0, self._e1 = bat.edges.item(0), bat.edges.item(-1)
@@ -239,7 +236,7 @@ class SmacEstimator:
     def update(self, meas: Measurement) -> Estimate:
         """Run motion update, sensor update and profiling for both sides."""
         bat, profs, states = self._batch, self.profiles, self._state
-        (r, max_step, smin2, sm2, smiss, p_slip, edge, h, h2, fmargin) = self._hot
+        (r, max_step, smin2, sm2, smiss, p_slip, edge, fmargin) = self._hot
         isfinite, sqrt = math.isfinite, math.sqrt
         t = float(meas.t)
         prev_t = self._t
@@ -248,7 +245,7 @@ class SmacEstimator:
         ok_enc = [isfinite(encs[0]), isfinite(encs[1])]
         if prev_t is not None:  # 1. motion update (both sides in one call)
             dt = t - prev_t
-            ds, sigmas, pair = self._ds, self._sigmas, self._pair
+            ds, sigmas = self._ds, self._sigmas
             for k in (0, 1):
                 st, enc = states[k], encs[k]
                 d = math.nan if st.angle is None else r * (enc - st.angle) - st.pending
@@ -264,12 +261,7 @@ class SmacEstimator:
                     st.pending += d
                     st.missing += 1
                     sigmas[k] = smiss
-                x = st.mean  # slope of the profile there (TerrainProfile.slope)
-                pair[0], pair[1] = x - h, x + h
-                prof = profs[k]
-                xe, ze = prof._xe, prof._ze  # (prof.extended, without the property)
-                za, zb = _interp(pair, xe, ze).tolist()
-                slope = (zb - za) / h2
+                slope = profs[k].slope(st.mean)
                 ds[k] = d / sqrt(1.0 + slope * slope)
             bat.predict(ds, sigmas, p_slip, edge)
         for k in (0, 1):
