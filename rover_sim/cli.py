@@ -12,8 +12,6 @@ import sys
 import zipfile
 from pathlib import Path
 
-import numpy as np
-
 
 class UsageError(Exception):
     """Bad input from the user: one line, exit code 2."""
@@ -113,7 +111,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     if args.figure == "belief":
         if "belief_t" not in log:
             raise UsageError(f"{run}: the run has no estimator output (controller.estimator=false)")
-        times = args.times or list(np.linspace(log["t"][0], log["t"][-1], 5)[1:-1].round(1))
+        times = args.times or plots.default_belief_times(log)
         paths = [plots.belief_sequence(log, scn, times, out / "fig3_beliefs.png")]
     else:
         paths = plots.comparison_figures({scn.controller.type: log}, scn.name, out)
@@ -144,7 +142,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
             if (compare.run_dir(out, scn.name, c, scn.seed) / "log.npz").is_file()
         }
         if logs:
-            plots.comparison_figures(logs, scn.name, out / "figures" / scn.name)
+            figures = out / "figures" / scn.name
+            plots.comparison_figures(logs, scn.name, figures)
+            if "belief_t" in logs.get("smac", {}):
+                smac = logs["smac"]
+                plots.belief_sequence(
+                    smac, scn, plots.default_belief_times(smac), figures / "fig3_beliefs.png"
+                )
     failed = [s for s in summaries if "error" in s]
     for s in failed:
         print(f"run failed: {s['scenario']} [{s['controller']}, seed {s['seed']}]: {s['error']}")

@@ -54,6 +54,12 @@ def _geometry(scenario: Scenario):
     return Simulation(scenario).geometry
 
 
+def default_belief_times(log: Mapping, count: int = 4) -> list[float]:
+    """Evenly spread times inside the run, for :func:`belief_sequence`."""
+    t = log["t"]
+    return list(np.linspace(t[0], t[-1], count + 2)[1:-1].round(1))
+
+
 def belief_sequence(log: Mapping, scenario: Scenario, times: Sequence[float], path: Path) -> Path:
     """Figure 3 at the belief snapshots nearest to ``times`` (left side)."""
     geom = _geometry(scenario)

@@ -95,7 +95,8 @@ def check_start(scenario, geometry: RoverGeometry) -> None:
         raise ScenarioError(
             f"{scenario.name}: terrain: the ground under the rover at its start (wheels from "
             f"x = {lo:.3f} to {hi:.3f} m, start jitter included) is not flat; start the "
-            f"obstacle beyond x = {hi:.3f} m (terrain.x) or move rover.start_x back"
+            f"obstacle beyond x = {hi:.3f} m (terrain.x, or the profile's points) or move "
+            "rover.start_x back"
         )
 
 

@@ -71,6 +71,7 @@ def test_compare_command_writes_table_and_figures(tmp_path):
     assert any(r.startswith("diff_vs_baseline,step_carpet,smac,slip_distance") for r in rows)
     figures = {p.name for p in (out / "figures" / "step_carpet").glob("*.png")}
     assert {
+        "fig3_beliefs.png",
         "fig5_profile.png",
         "fig6_front_wheel.png",
         "fig7_wheel_speeds.png",
