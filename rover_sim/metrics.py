@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from rover_sim.terrain import WheelCentrePath
+from smac.measurement import POSITIONS
 
 # A rover pitched beyond this has flipped over.
 FLIP_PITCH = np.pi / 3
@@ -54,10 +55,7 @@ def summarize(log: dict, path: WheelCentrePath, span: tuple[float, float], dt: f
     power = np.maximum(log["power"], 0.0)
     max_pitch = float(np.abs(log["chassis_pose"][:, 2]).max())
     traverse_time = traverse(log, span, path.radius)
-    by_position = {
-        pos: float(abs_slip[:, [i, i + 3]].mean())
-        for i, pos in enumerate(("front", "middle", "back"))
-    }
+    by_position = {pos: float(abs_slip[:, [i, i + 3]].mean()) for i, pos in enumerate(POSITIONS)}
     return {
         "success": bool(traverse_time is not None and max_pitch < FLIP_PITCH),
         "traverse_time_s": traverse_time,
@@ -127,7 +125,7 @@ def estimator_errors(log: dict, path: WheelCentrePath) -> dict:
     return {
         "profile_rmse_m": rms(err),
         "profile_rmse_by_wheel_m": {
-            pos: rms(wheel_err[:, [i, i + 3]]) for i, pos in enumerate(("front", "middle", "back"))
+            pos: rms(wheel_err[:, [i, i + 3]]) for i, pos in enumerate(POSITIONS)
         },
         "loc_rmse_m": rms(loc),
         "loc_rmse_by_side_m": [rms(loc[:, 0]), rms(loc[:, 1])],

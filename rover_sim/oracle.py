@@ -46,8 +46,8 @@ class OracleController:
         # True front wheel centres (the runner has just evaluated this instant's sensors),
         # projected onto the true path: the wheel may sink below it in sand.
         centres = sim.data.sensordata[sim.s_wheel_pos].reshape(6, 3)[[0, 3]][:, ::2]
-        _, tangent, _ = self.path.nearest(centres)
-        fronts = self.path.project(centres)
+        _, tangent, arclength = self.path.nearest(centres)
+        fronts = self.path.point_at(arclength)
         theta = float(sim.data.sensordata[sim.s_bogie[2]])
         ds = self.speed * self.dt
         disp = []

@@ -24,8 +24,8 @@ import numpy as np  # noqa: E402
 from rover_sim.scenario import Scenario  # noqa: E402
 from smac.kinematics import back_relative, front_relative  # noqa: E402
 from smac.localization import likelihood, log_likelihood  # noqa: E402
+from smac.measurement import POSITIONS  # noqa: E402
 
-POSITIONS = ("front", "middle", "back")
 COLOURS = {"fixed": "tab:gray", "smac": "tab:blue", "oracle": "tab:green"}
 
 

@@ -276,9 +276,8 @@ class WheelCentrePath:
         shape = points.shape[:-1]
         return best_d.reshape(shape), best_t.reshape(shape + (2,)), best_s.reshape(shape)
 
-    def project(self, points: np.ndarray) -> np.ndarray:
-        """The points of the path nearest to ``points`` (..., 2)."""
-        _, _, s = self.nearest(points)
+    def point_at(self, s: np.ndarray) -> np.ndarray:
+        """Points (..., 2) of the path at arclengths ``s`` (as :meth:`nearest` returns)."""
         return np.stack(
             [
                 np.interp(s, self.arclength, self.points[:, 0]),

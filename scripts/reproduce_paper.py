@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from rover_sim import compare, outputs, plots, scenario  # noqa: E402
 from rover_sim.cli import _cores  # noqa: E402
+from smac.measurement import POSITIONS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -82,7 +83,7 @@ def decelerations(log: dict, speed: float) -> list[tuple[str, float, float]]:
     ideal = log["wheel_speed"] - log["slip_velocity"] / r
     cmd, t = log["wheel_speed_cmd"], log["t"]
     out = []
-    for i, pos in enumerate(plots.POSITIONS):
+    for i, pos in enumerate(POSITIONS):
         below = ideal[:, i] < 0.8 * nominal
         edges = np.flatnonzero(np.diff(below.astype(int)))
         starts = edges[::2] + 1 if below[0] == 0 else np.r_[0, edges[1::2] + 1]

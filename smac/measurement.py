@@ -16,6 +16,8 @@ WHEELS = (
     "back_right",
 )
 SIDES = ("left", "right")
+# Wheel positions along one side; wheel i of a side is WHEELS[3 * side + i].
+POSITIONS = ("front", "middle", "back")
 
 
 @dataclass(frozen=True)
