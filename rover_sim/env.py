@@ -117,6 +117,7 @@ from rover_sim.scene.scenario import RewardConfig, Scenario
 from rover_sim.sim import metrics
 from rover_sim.sim.controllers import as_command
 from rover_sim.sim.motors import MODES
+from rover_sim.sim.noise import STREAMS
 from rover_sim.sim.runner import ClosedLoop, RunResult, with_seed
 from rover_sim.sim.sensors import NoisySensors
 from rover_sim.sim.simulation import Readouts, SimulationError
@@ -367,8 +368,8 @@ class RoverEnv(dm_env.Environment):
 
     def _terminal_measurement(self) -> Measurement:
         loop, scn = self._loop, self._loop.scenario
-        rng = np.random.default_rng(np.random.SeedSequence(scn.seed, spawn_key=(0,)))
-        sensors = NoisySensors(scn.sensors, loop.sim, 1, rng)
+        seed = np.random.SeedSequence(scn.seed, spawn_key=(STREAMS.index("terminal"),))
+        sensors = NoisySensors(scn.sensors, loop.sim, 1, seed)
         return sensors.measure(0, loop.sim.time, loop.sim.sense())
 
     @property

@@ -58,6 +58,7 @@ import math
 import numpy as np
 
 from rover_sim.scene.scenario import SensorConfig
+from rover_sim.sim.noise import noise_stream
 from rover_sim.sim.simulation import Simulation
 from smac.measurement import GroundSpeed, GroundSpeedSensor
 
@@ -87,10 +88,11 @@ def ray_heights(ground: np.ndarray, points: np.ndarray, pitch: np.ndarray) -> np
 
 class GroundSpeedModel:
     """The sensor of one run: readings at the control rate from the physics steps of each
-    interval. Its noise is drawn up front from the run's generator (same seed, same
-    readings)."""
+    interval. Its noise is drawn up front from its streams of the run's seed (same seed,
+    same readings)."""
 
-    def __init__(self, config: SensorConfig, sim: Simulation, n: int, rng: np.random.Generator):
+    def __init__(self, config: SensorConfig, sim: Simulation, n: int, seed: np.random.SeedSequence):
+
         self.config, self.sim = config, sim
         self._mount_xz = (config.ground_speed_x, config.ground_speed_z)
         # (0: calibrated in place, at the first reading)
@@ -100,9 +102,14 @@ class GroundSpeedModel:
         com = sim.model.body_ipos[sim.chassis_id]
         self._mount = np.array([config.ground_speed_x - com[0], config.ground_speed_z - com[2]])
         self._counts_per_m = config.ground_speed_cpi / INCH
-        self._noise = config.ground_speed_noise * rng.standard_normal(n)
-        self._quality_noise = config.ground_speed_quality_noise * rng.standard_normal(n)
-        self._dropped = rng.random(n) < config.ground_speed_dropout
+        self._noise = config.ground_speed_noise * noise_stream(
+            seed, "ground_speed"
+        ).standard_normal(n)
+        quality = noise_stream(seed, "ground_speed_quality")
+        self._quality_noise = config.ground_speed_quality_noise * quality.standard_normal(n)
+        self._dropped = (
+            noise_stream(seed, "ground_speed_dropout").random(n) < config.ground_speed_dropout
+        )
         ground = sim.scenario.ground
         self._textures = (
             config.ground_speed_texture * ground.surface().texture,

@@ -20,6 +20,7 @@ from rover_sim.scene.terrain import SidePaths, WheelCenterPath
 from rover_sim.sim import log_schema, metrics, provenance
 from rover_sim.sim.contacts import WheelContacts
 from rover_sim.sim.controllers import make_controller, make_estimator
+from rover_sim.sim.noise import noise_stream
 from rover_sim.sim.progress import bar as progress_bar
 from rover_sim.sim.sensors import NoisySensors
 from rover_sim.sim.simulation import Simulation
@@ -282,11 +283,11 @@ class ClosedLoop:
         self.scenario, self.randomized = scenario_file.sample(scenario)
         scenario = self.scenario
         self.wall_start = time.perf_counter()
-        rng = np.random.default_rng(scenario.seed)
-        jitter = scenario.rover.start_jitter
-        self.sim = sim = Simulation(scenario, scenario.rover.start_x + rng.uniform(-jitter, jitter))
+        seed = np.random.SeedSequence(scenario.seed)
+        jitter = noise_stream(seed, "start_jitter").uniform(-1.0, 1.0) * scenario.rover.start_jitter
+        self.sim = sim = Simulation(scenario, scenario.rover.start_x + jitter)
         self.n = n = scenario.n_control_steps
-        self.sensors = NoisySensors(scenario.sensors, sim, n, rng)
+        self.sensors = NoisySensors(scenario.sensors, sim, n, seed)
         r = sim.geometry.wheel_radius
         self.paths = SidePaths(*(WheelCenterPath(g, r) for g in sim.grounds))
         if estimator is None:

@@ -2,12 +2,11 @@
 
 IMU pitch and bogie angles get white Gaussian noise, encoders are quantised to whole
 ticks (and may get rate noise), and any reading may drop out (NaN) with probability
-``dropout``, so that estimators can be tested against failing sensors. The noise of a
-whole run is drawn up front from the run's generator: same seed, same noise. With
+``dropout``, so that estimators can be tested against failing sensors. With
 ``ground_speed``, the optical ground-speed sensor (:mod:`rover_sim.sim.ground_speed`) adds its
-reading to the record; its noise is drawn after the others', so that turning it on
-leaves their noise as it was. The IMU's roll and yaw rate, added last, draw theirs after
-everything else, so every older reading's noise stays what it was.
+reading to the record. The noise of a whole run is drawn up front, each source from its
+own stream of the run's seed (:mod:`rover_sim.sim.noise`): same seed, same noise, and turning a
+sensor on, or adding a new source, leaves every other source's noise as it was.
 
 The yaw rate is the gyro's mean over the control interval that ends at the reading (the
 physics steps of the last ``Simulation.act`` and this instant, trapezoid), as an IMU's
@@ -24,29 +23,31 @@ import numpy as np
 
 from rover_sim.scene.scenario import SensorConfig
 from rover_sim.sim.ground_speed import GroundSpeedModel
+from rover_sim.sim.noise import noise_stream
 from rover_sim.sim.simulation import Simulation, body_yaw_rate, quat_rpy
 from smac.jit import compiled, pairwise_sum
 from smac.measurement import Measurement
 
 
 class NoisySensors:
-    def __init__(self, config: SensorConfig, sim: Simulation, n: int, rng: np.random.Generator):
+    def __init__(self, config: SensorConfig, sim: Simulation, n: int, seed: np.random.SeedSequence):
         self.sim = sim
         self.tick = 2 * np.pi / config.encoder_ticks if config.encoder_ticks else 0.0
-        self.pitch_noise = config.pitch_noise * rng.standard_normal(n)
-        self.bogie_noise = config.bogie_noise * rng.standard_normal((n, 3))
-        self.rate_noise = config.rate_noise * rng.standard_normal((n, 6))
-        # One column per reading: pitch, 3 bogies, 6 angles, 6 rates.
-        self.dropped = rng.random((n, 16)) < config.dropout if config.dropout > 0 else None
-        self.ground = GroundSpeedModel(config, sim, n, rng) if config.ground_speed else None
-        self.imu_noise = [config.roll_noise, config.yaw_rate_noise] * rng.standard_normal((n, 2))
-        # roll, yaw rate
-        self.imu_dropped = rng.random((n, 2)) < config.dropout if config.dropout > 0 else None
+        self.pitch_noise = config.pitch_noise * noise_stream(seed, "pitch").standard_normal(n)
+        self.bogie_noise = config.bogie_noise * noise_stream(seed, "bogie").standard_normal((n, 3))
+        self.rate_noise = config.rate_noise * noise_stream(seed, "rate").standard_normal((n, 6))
+        self.imu_noise = np.column_stack(
+            [
+                config.roll_noise * noise_stream(seed, "roll").standard_normal(n),
+                config.yaw_rate_noise * noise_stream(seed, "yaw_rate").standard_normal(n),
+            ]
+        )
+        self.ground = GroundSpeedModel(config, sim, n, seed) if config.ground_speed else None
         # Per control step, in the order of _readings' output: which readings dropped out.
         self._dropped = (
-            np.zeros((0, 18), dtype=bool)
-            if self.dropped is None
-            else np.hstack([self.dropped, self.imu_dropped])
+            noise_stream(seed, "dropout").random((n, 18)) < config.dropout
+            if config.dropout > 0
+            else np.zeros((0, 18), dtype=bool)
         )
         self._index = tuple(sim._index[key] for key in ("quat", "gyro", "bogie", "angle", "rate"))
 
