@@ -25,9 +25,8 @@ a ``--set`` (or a sweep's grid) took away is left out: a step's height once
 
 ``rover_sim.scene.scenario_file.sample`` draws for the scenario's seed (:func:`draw`).
 Each key has its own generator, seeded by the run seed, :data:`STREAM` and a hash of the
-key: the draws are bitwise reproducible, independent of the run's own stream (sensor
-noise and start jitter, ``np.random.default_rng(seed)`` in
-``rover_sim.sim.runner.ClosedLoop``), and adding, removing or reordering entries leaves
+key: the draws are bitwise reproducible, independent of the run's own streams (sensor
+noise and start jitter, ``rover_sim.sim.noise``), and adding, removing or reordering entries leaves
 the other entries' values as they were. No table, or ``enabled = false``, draws nothing:
 the run is the unrandomized one bit for bit.
 """

@@ -273,7 +273,8 @@ class ClosedLoop:
     The loop runs :attr:`scenario`: the given one (:attr:`base`) with the values its
     ``[randomize]`` table draws for its seed (:attr:`randomized`, dotted key -> value;
     ``scene.randomize``), so every run, sweep and environment episode gets them. The draws
-    come from streams of their own: the run's generator below is untouched by them.
+    come from streams of their own, apart from the sensors' and the start jitter's
+    (``sim.noise``).
     """
 
     def __init__(self, scenario: Scenario, estimator: bool | None = None):
