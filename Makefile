@@ -37,9 +37,10 @@ browser:
 		|| echo "chromium not installed (needs root and apt-get): the browser test will skip"
 
 # What CI runs (.ci/run): lint, the installed wheel, Chromium for the browser test, the
-# test suite. -n auto: one pytest worker per core (pytest-xdist).
+# test suite. -n auto: one pytest worker per core (pytest-xdist); worksteal: a worker that runs
+# out of tests takes some of the other's, so one long test at the end does not leave a core idle.
 test: lint wheel browser
-	$(BIN)/python -m pytest -n auto
+	$(BIN)/python -m pytest -n auto --dist worksteal
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_throughput.py
