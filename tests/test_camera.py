@@ -1,16 +1,18 @@
 """The side camera's place in the scene and its calibration, checked against MuJoCo's own
 camera and, through the webcam model, against the lens it was rendered with."""
 
+import dataclasses
 import math
 
 import mujoco
 import numpy as np
 import pytest
 
+from rover_sim.optics import overlay
 from rover_sim.optics.calibration import Calibration, calibrate
 from rover_sim.optics.tracking import MARKER_RGB
-from rover_sim.optics.video import scene_model
-from rover_sim.scene import camera, names, scenario_file
+from rover_sim.optics.video import frame_window, scene_model, title
+from rover_sim.scene import arena, camera, names, scenario_file
 from smac.measurement import WHEELS
 
 STEP = {"terrain": {"type": "step", "x": 0.5, "height": 0.08}, "duration": 35.0}
@@ -106,3 +108,33 @@ def test_calibration_maps_plane_and_round_trips(calibration, tmp_path):
         loaded.to_plane([[640.0, 400.0]]), calibration.to_plane([[640.0, 400.0]])
     )
     assert loaded.image_size == (1280, 720) and loaded.setup == calibration.setup
+
+
+def test_a_window_of_the_image_keeps_the_camera(calibration, tmp_path):
+    """The window's calibration maps the marker plane to the same pixels less the window's
+    origin, and back to the same points; a window outside the image is refused."""
+    window = (136, 126, 1008, 344)
+    part = calibration.cropped(window)
+    xz = np.array([[0.2, 0.065], [1.0, 0.2], [-0.3, 0.1]])
+    np.testing.assert_allclose(part.to_image(xz), calibration.to_image(xz) - [136, 126])
+    np.testing.assert_allclose(part.to_plane(part.to_image(xz)), xz, atol=1e-6)
+    assert part.image_size == (1008, 344) and part.setup != calibration.setup
+    np.testing.assert_array_equal(part.dist, calibration.dist)
+    with pytest.raises(ValueError, match="not inside"):
+        calibration.cropped((300, 0, 1000, 720))
+
+
+def test_the_video_window_holds_the_rover_and_the_overlay(step, calibration):
+    """The window holds the band the rover sweeps, where the calibration measured the
+    camera to see it (on the wheel plane, the camera's distance behind the marker plane),
+    and the label and legend above it, with an even origin and size."""
+    x0, y0, w, h = frame_window(step)
+    assert all(v % 2 == 0 for v in (x0, y0, w, h)) and w * h < 0.45 * 1280 * 720
+    wheel_plane = calibration.camera_position()[1] - step.camera.distance
+    calib = dataclasses.replace(calibration, plane_y=wheel_plane)
+    (x_lo, x_hi), (z_lo, z_hi) = camera.swept_band(step, arena.build_track(step).grounds[0])
+    corners = calib.to_image(np.array([[x_hi, z_hi], [x_lo, z_lo]]))
+    header_w, header_h = overlay.header_size(title(step), step.duration, 720)
+    assert corners[0, 0] >= x0 and corners[1, 0] <= x0 + w - 1
+    assert corners[0, 1] - header_h >= y0 and corners[1, 1] <= y0 + h - 1
+    assert w >= header_w

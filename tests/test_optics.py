@@ -82,6 +82,23 @@ def test_margin_widens_the_render_at_the_same_focal_length():
     assert (np.abs(a.astype(int) - b).max(axis=-1) <= 1).mean() > 0.999
 
 
+def test_window_renders_the_crop_of_the_whole_sensor():
+    """A window of the sensor, with a lens margin, rendered through MuJoCo's off-center
+    frustum, is the crop of the whole render (not shifted by a pixel: that would leave
+    several percent of the pixels different)."""
+    sc = scenario_file.from_dict(SMALL)
+    qpos = runner.run(sc).log["qpos"][-1]
+    model = scene_model(sc)
+    window = (100, 140, 300, 120)
+    with imaging.Renderer(model) as whole, imaging.Renderer(model, (6, 4), window) as part:
+        full, cut = whole.render(qpos), part.render(qpos)[4:-4, 6:-6]
+    np.testing.assert_allclose(part.principal, whole.principal - [100, 140] + [6, 4])
+    crop = full[140:260, 100:400].astype(int)
+    assert (np.abs(crop - cut).max(axis=-1) <= 1).mean() > 0.999
+    shifted = np.roll(full, 1, axis=0)[140:260, 100:400].astype(int)
+    assert (np.abs(shifted - cut).max(axis=-1) <= 1).mean() < 0.99
+
+
 def test_blur_averages_linear_intensity_over_the_exposure():
     cam = _camera(motion_blur=True)
     # 2 px of image motion in a 20 ms exposure: 4 sub-frames half a pixel apart.

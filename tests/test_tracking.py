@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 
 from rover_sim.analysis import optical_truth
-from rover_sim.optics.calibration import calibrate
 from rover_sim.optics.imaging import CameraModel
 from rover_sim.optics.tracking import MARKER_RGB, Status, Tracker, missing_count
-from rover_sim.optics.video import record, scene_model
+from rover_sim.optics.video import calibration_of, frame_window, record, scene_model
 from rover_sim.scene import scenario_file
 from rover_sim.sim import runner
 
@@ -24,14 +23,14 @@ SMALL = {
 @pytest.fixture(scope="module")
 def run():
     sc = scenario_file.from_dict(SMALL)
-    return sc, runner.run(sc).log, calibrate(sc)
+    return sc, runner.run(sc).log, calibration_of(sc)
 
 
 @pytest.fixture(scope="module")
 def still(run):
-    """The first frame of the run, rendered by the ideal camera."""
+    """The first frame of the run, rendered by the ideal camera in the video's window."""
     sc, log, _ = run
-    with CameraModel(scene_model(sc), sc.camera, sc.seed, sc.duration) as cam:
+    with CameraModel(scene_model(sc), sc.camera, sc.seed, sc.duration, frame_window(sc)) as cam:
         return cam.still(log["qpos"][0])
 
 
@@ -51,7 +50,7 @@ def test_tracking_through_the_calibrated_lens():
     tens of pixels."""
     sc = scenario_file.from_dict(SMALL | {"camera": SMALL["camera"] | {"distortion": True}})
     log = runner.run(sc).log
-    calib = calibrate(sc)
+    calib = calibration_of(sc)
     assert calib.dist[0] == pytest.approx(sc.camera.k1, abs=0.01)
     track = record(sc, log, calib)
     rmse, worst = optical_truth.tracking_error(

@@ -57,11 +57,18 @@ def result(tmp_path_factory):
 
 
 def test_mp4_reads_back(result):
+    """The video is the sensor's window around the scene, and calibration.json is the
+    calibration of that window."""
     out, _, track = result
     capture = cv2.VideoCapture(str(out / "video.mp4"))
     assert capture.isOpened()
-    assert int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)) == 640
-    assert int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)) == 360
+    x0, y0, w, h = video.frame_window(scenario_file.from_dict(CLIP))
+    assert (
+        int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+        int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+    ) == (w, h)
+    assert w * h < 0.5 * 640 * 360 and x0 % 2 == y0 % 2 == w % 2 == h % 2 == 0
+    assert Calibration.load(out / "calibration.json").image_size == (w, h)
     count = 0
     while capture.read()[0]:
         count += 1

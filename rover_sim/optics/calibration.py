@@ -127,6 +127,19 @@ class Calibration:
         pixels = cv2.projectPoints(world, self.rvec, self.tvec, self.K, self.dist)[0]
         return pixels.reshape(xz.shape)
 
+    def cropped(self, window: tuple[int, int, int, int]) -> Calibration:
+        """The calibration of a window (x0, y0, width, height) px of this camera's image, as
+        a camera's region of interest reads it out: the principal point moves by the
+        window's origin and the image size is the window's; the lens and pose stay."""
+        x0, y0, w, h = window
+        iw, ih = self.image_size
+        if not (0 <= x0 and 0 <= y0 and w > 0 and h > 0 and x0 + w <= iw and y0 + h <= ih):
+            raise ValueError(f"window {window} is not inside the {iw}x{ih} px image")
+        K = self.K.copy()
+        K[:2, 2] -= (x0, y0)
+        setup = _window_setup(self.setup, window)
+        return dataclasses.replace(self, K=K, image_size=(w, h), setup=setup)
+
     def pixels_per_metre(self) -> float:
         """Image scale on the marker plane, px/m."""
         return self.focal_px / abs(self.plane_y - self.camera_position()[1])
@@ -293,6 +306,11 @@ def _setup_key(scene: mjcf.RootElement, scenario: Scenario) -> str:
     return hashlib.sha1(json.dumps(spec).encode()).hexdigest()[:16]
 
 
+def _window_setup(setup: str, window: tuple[int, int, int, int]) -> str:
+    """The setup key of a window of the image that ``setup`` names."""
+    return f"{setup} window {' '.join(str(int(v)) for v in window)}"
+
+
 def calibrate(scenario: Scenario) -> Calibration:
     """Render the target in the scenario's scene, through the scenario's camera model
     (lens, sensor and light as the run's frames; a still board needs no blur and a
@@ -380,14 +398,19 @@ def calibrate(scenario: Scenario) -> Calibration:
     )
 
 
-def calibrate_cached(scenario: Scenario, directory: str | Path) -> Calibration:
-    """``directory/calibration.json`` if made for this scene's camera, else a new one, saved."""
+def calibrate_cached(
+    scenario: Scenario, directory: str | Path, window: tuple[int, int, int, int]
+) -> Calibration:
+    """``directory/calibration.json`` if made for this scene's camera and ``window`` of its
+    image (see :meth:`Calibration.cropped`), else a new one, saved. The board is always
+    calibrated on the whole sensor: views all over it pin the lens down."""
     path = Path(directory) / "calibration.json"
+    full_setup = _setup_key(arena.build(scenario), scenario)
     if path.is_file():
         cached = Calibration.load(path)
-        if cached.setup == _setup_key(arena.build(scenario), scenario):
+        if cached.setup == _window_setup(full_setup, window):
             return cached
-    calibration = calibrate(scenario)
+    calibration = calibrate(scenario).cropped(window)
     path.parent.mkdir(parents=True, exist_ok=True)
     calibration.save(path)
     return calibration

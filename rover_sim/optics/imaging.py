@@ -71,6 +71,9 @@ import numpy as np
 from rover_sim.scene import names
 from rover_sim.scene.scenario import CameraConfig
 
+# A window of the sensor, (x0, y0, width, height) px: the region of interest a camera reads
+# out (``rover_sim.optics.video.frame_window``), or the whole sensor.
+Window = tuple[int, int, int, int]
 EFFECTS = ("distortion", "motion_blur", "noise", "drift", "light", "compression")
 MAX_SUBFRAMES = 16
 # Where the lamp hangs: towards the camera from the marker plane, and above the camera;
@@ -103,11 +106,26 @@ def side_camera(model: mujoco.MjModel) -> tuple[int, float]:
     return camera, (height / 2) / math.tan(math.radians(model.cam_fovy[camera]) / 2)
 
 
-def intrinsics(focal_px: float, size: tuple[int, int]) -> np.ndarray:
-    """OpenCV camera matrix (3, 3) of a MuJoCo render of (width, height) px: square pixels,
-    principal point at the image center in OpenCV's convention (pixel centers at integers)."""
-    w, h = size
-    return np.array([[focal_px, 0, (w - 1) / 2], [0, focal_px, (h - 1) / 2], [0, 0, 1.0]])
+def sensor_size(model: mujoco.MjModel) -> tuple[int, int]:
+    """(width, height) px of the whole sensor: the scene's offscreen frame size."""
+    return int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
+
+
+def full_window(model: mujoco.MjModel) -> Window:
+    """The window that is the whole sensor."""
+    return (0, 0, *sensor_size(model))
+
+
+def principal_point(sensor: tuple[int, int], window: Window) -> np.ndarray:
+    """(cx, cy) px of MuJoCo's camera in a ``window`` of a sensor of (width, height) px: the
+    sensor's center in OpenCV's convention (pixel centers at integers), less the window's
+    origin."""
+    return np.array([(sensor[0] - 1) / 2 - window[0], (sensor[1] - 1) / 2 - window[1]])
+
+
+def intrinsics(focal_px: float, principal: np.ndarray) -> np.ndarray:
+    """OpenCV camera matrix (3, 3): square pixels, principal point ``principal`` (cx, cy)."""
+    return np.array([[focal_px, 0, principal[0]], [0, focal_px, principal[1]], [0, 0, 1.0]])
 
 
 def _srgb_decode(v: np.ndarray) -> np.ndarray:
@@ -136,18 +154,32 @@ def encode(linear: np.ndarray) -> np.ndarray:
 class Renderer:
     """Ideal pinhole RGB frames (H, W, 3) uint8 of ``side_camera`` for joint positions ``qpos``.
 
-    ``margin`` (mx, my) px widens the frame on every side at the same focal length, so
-    the image center stays the principal point. The renderer keeps its own copy of the
-    model: its field of view, frame size and lights change. Only kinematics run per
-    frame; shadows, reflections and the skybox are off. Use it from the thread that made it.
+    ``window`` (default: the whole sensor, the scene's offscreen size) is the part of the
+    sensor rendered, and ``margin`` (mx, my) px widens it on every side, at the same focal
+    length and with the principal point where the whole sensor has it (``principal``, in
+    the rendered image): MuJoCo's camera intrinsics (``cam_sensorsize`` and
+    ``cam_intrinsic``, in pixel units) give the off-center frustum, so only the window's
+    pixels are drawn. The renderer keeps its own copy of the model: its intrinsics, frame
+    size and lights change. Only kinematics run per frame; shadows, reflections and the
+    skybox are off. Use it from the thread that made it.
     """
 
-    def __init__(self, model: mujoco.MjModel, margin: tuple[int, int] = (0, 0)):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        margin: tuple[int, int] = (0, 0),
+        window: Window | None = None,
+    ):
         self.model = m = copy.copy(model)
         self.camera, self.focal_px = side_camera(m)
-        out_w, out_h = int(m.vis.global_.offwidth), int(m.vis.global_.offheight)
-        self.width, self.height = out_w + 2 * margin[0], out_h + 2 * margin[1]
-        m.cam_fovy[self.camera] = math.degrees(2 * math.atan(self.height / 2 / self.focal_px))
+        x0, y0, w, h = window or full_window(m)
+        self.width, self.height = w + 2 * margin[0], h + 2 * margin[1]
+        self.principal = principal_point(sensor_size(m), (x0, y0, w, h)) + margin
+        # MuJoCo's principal offset is from the image center, positive towards image left
+        # and up (tests/test_optics.py checks a window against the crop of a whole render).
+        offset = (np.array([self.width, self.height]) - 1) / 2 - self.principal
+        m.cam_sensorsize[self.camera] = (self.width, self.height)
+        m.cam_intrinsic[self.camera] = (self.focal_px, self.focal_px, *offset)
         m.vis.global_.offwidth, m.vis.global_.offheight = self.width, self.height
         self.data = mujoco.MjData(m)
         self._renderer = mujoco.Renderer(m, self.height, self.width)
@@ -184,7 +216,7 @@ class MotionShift:
         m = self.model = renderer.model
         self.data = mujoco.MjData(m)
         self.focal = renderer.focal_px
-        self.center = np.array([(renderer.width - 1) / 2, (renderer.height - 1) / 2])
+        self.center = renderer.principal
         self.size = (renderer.width, renderer.height)
         cam = renderer.camera
         self.eye = m.cam_pos[cam].copy()
@@ -260,16 +292,26 @@ def mosaic(rgb: np.ndarray) -> np.ndarray:
 
 
 class Lens:
-    """Brown-Conrady distortion (OpenCV's k1, k2, p1, p2) of an ideal image of ``size``.
+    """Brown-Conrady distortion (OpenCV's k1, k2, p1, p2) of an ideal image of ``size``,
+    about ``principal`` (cx, cy) px (default: the image center; a window of the sensor has
+    the sensor's).
 
     ``margin`` (mx, my) is how far beyond the recorded frame the lens reaches into the
     ideal image; :meth:`apply` and :meth:`apply_mosaic` take an ideal image that large on
     every side. Both resample the rendered display values, as image warps usually do.
     """
 
-    def __init__(self, focal_px: float, size: tuple[int, int], coeffs: Sequence[float]):
+    def __init__(
+        self,
+        focal_px: float,
+        size: tuple[int, int],
+        coeffs: Sequence[float],
+        principal: np.ndarray | None = None,
+    ):
         w, h = size
-        self.K = intrinsics(focal_px, size)
+        if principal is None:
+            principal = principal_point(size, (0, 0, w, h))
+        self.K = intrinsics(focal_px, principal)
         self.dist = np.array([*coeffs, 0.0], dtype=float)
         u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
         recorded = np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2)
@@ -326,20 +368,30 @@ class CameraModel:
     developing (numpy and OpenCV, any thread) can overlap: :meth:`expose` renders the
     sub-frames of one exposure, :meth:`develop` turns them into the recorded RGB frame
     (H, W, 3) uint8. ``duration`` (s) is how long the drifts must be drawn for; ``seed``
-    is the run's.
+    is the run's; ``window`` the part of the sensor recorded (default: all of it), with
+    even x0 and y0 so that its Bayer mosaic starts on a red site as the sensor's does.
     """
 
-    def __init__(self, model: mujoco.MjModel, cam: CameraConfig, seed: int, duration: float):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        cam: CameraConfig,
+        seed: int,
+        duration: float,
+        window: Window | None = None,
+    ):
         self.effects = enabled(cam)
         self.config = cam
-        self.size = size = (int(model.vis.global_.offwidth), int(model.vis.global_.offheight))
+        window = window or full_window(model)
+        self.size = size = window[2:]
         cam_id, focal = side_camera(model)
+        principal = principal_point(sensor_size(model), window)
         self.lens = (
-            Lens(focal, size, (cam.k1, cam.k2, cam.p1, cam.p2))
+            Lens(focal, size, (cam.k1, cam.k2, cam.p1, cam.p2), principal)
             if "distortion" in self.effects
             else None
         )
-        self.renderer = Renderer(model, self.lens.margin if self.lens else (0, 0))
+        self.renderer = Renderer(model, self.lens.margin if self.lens else (0, 0), window)
         self._shift = MotionShift(self.renderer)
         self.exposure_s = cam.shutter / cam.fps
         self._linear = bool(self.effects & {"motion_blur", "noise", "drift", "light"})

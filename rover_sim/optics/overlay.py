@@ -41,6 +41,60 @@ PANEL_RGB = (30, 30, 30)  # behind the label and legend text, blended at PANEL_A
 PANEL_ALPHA = 0.6
 WHEEL_NAMES = ("front", "middle", "back")
 MARKER_NAMES = ("magenta", "green", "cyan")  # the hues of tracking.MARKER_RGB
+ARROW_TEXT = "driving direction (+x)"
+HEADER_GAP = 10  # px between the label and the legend
+
+
+def text_scale(sensor_height: int) -> tuple[float, int]:
+    """Font scale and line height, px, on a camera whose whole sensor is ``sensor_height``
+    px tall: by the sensor, so that a window of it shows text of the same size."""
+    scale = max(0.35, sensor_height / 1400)
+    return scale, int(round(34 * scale)) + 4
+
+
+def label_text(title: str, t: float) -> str:
+    return f"{title}   t = {t:6.2f} s".strip()
+
+
+def legend_rows(trails: bool, estimate: bool) -> list[tuple[str, str, tuple[int, int, int]]]:
+    """(kind of sample mark, text, colour) for each legend row."""
+    rows = [("ring", "tracked wheel center", RING_RGB)]
+    if trails:
+        rows += [
+            ("line", f"{name} wheel ({marker} marker): tracked path", colour)
+            for name, marker, colour in zip(WHEEL_NAMES, MARKER_NAMES, TRAIL_RGB, strict=True)
+        ]
+    if estimate:
+        rows += [
+            ("thick", "SMAC profile (wheel-center path) so far", ESTIMATE_RGB),
+            ("cross", "SMAC wheel-center estimate", ESTIMATE_RGB),
+        ]
+    return rows
+
+
+def _label_size(text: str, scale: float, line: int) -> tuple[int, int]:
+    """(width, height) px of the label's panel: the text, the arrow and its words."""
+    width = max(
+        cv2.getTextSize(text, FONT, scale, 1)[0][0] + 20 + line,
+        cv2.getTextSize(ARROW_TEXT, FONT, scale, 1)[0][0] + 30 + 3 * line,
+    )
+    return width, 2 * line + 8
+
+
+def _legend_size(rows: list, scale: float, line: int) -> tuple[int, int]:
+    """(width, height) px of the legend's panel."""
+    width = max(cv2.getTextSize(text, FONT, scale, 1)[0][0] for _, text, _ in rows)
+    return width + 3 * line + 10, line * len(rows) + 8
+
+
+def header_size(title: str, duration: float, sensor_height: int) -> tuple[int, int]:
+    """(width, height) px that the label (up to ``duration`` s) and the fullest legend
+    take side by side at the top of a frame: a window must be as wide and leave that
+    much room above the scene."""
+    scale, line = text_scale(sensor_height)
+    label = _label_size(label_text(title, duration), scale, line)
+    legend = _legend_size(legend_rows(True, True), scale, line)
+    return label[0] + legend[0] + HEADER_GAP, max(label[1], legend[1])
 
 
 def _blend_panel(frame: np.ndarray, window: tuple[slice, slice]) -> None:
@@ -105,9 +159,12 @@ class Overlay:
         trails: bool = True,
         estimate: bool = True,
         title: str = "",
+        sensor_height: int | None = None,
     ):
         self.calibration = calibration
         self.title = title
+        # Text sized for the whole sensor (default: the calibrated image's height).
+        self.text = text_scale(sensor_height or calibration.image_size[1])
         self.t = np.asarray(log["t"])
         self.trails = trails
         self.estimator = EstimatorView(log) if estimate else None
@@ -149,46 +206,24 @@ class Overlay:
             out.append((slice(v0, int(v) + self.keep + 1), slice(u0, int(u) + self.keep + 1)))
         return out
 
-    def _text_scale(self, frame: np.ndarray) -> tuple[float, int]:
-        """Font scale and line height, px, for the frame's height."""
-        scale = max(0.35, frame.shape[0] / 1400)
-        return scale, int(round(34 * scale)) + 4
-
     def _draw_label(self, frame: np.ndarray, sample: int) -> None:
         """Top left: what ran and when; below it the arrow of the driving direction."""
-        scale, line = self._text_scale(frame)
-        text = f"{self.title}   t = {self.t[sample]:6.2f} s".strip()
-        (w, _), _ = cv2.getTextSize(text, FONT, scale, 1)
-        _blend_panel(frame, (slice(0, 2 * line + 8), slice(0, w + 20 + line)))
+        scale, line = self.text
+        text = label_text(self.title, self.t[sample])
+        w, h = _label_size(text, scale, line)
+        _blend_panel(frame, (slice(0, h), slice(0, w)))
         cv2.putText(frame, text, (10, line), FONT, scale, RING_RGB, 1, cv2.LINE_AA)
         # Image right is world -x: the rover drives towards image left.
         y = 2 * line - line // 3
         cv2.arrowedLine(frame, (10 + 3 * line, y), (10, y), RING_RGB, 2, cv2.LINE_AA, 0, 0.25)
         cv2.putText(
-            frame,
-            "driving direction (+x)",
-            (20 + 3 * line, y + line // 4),
-            FONT,
-            scale,
-            RING_RGB,
-            1,
-            cv2.LINE_AA,
+            frame, ARROW_TEXT, (20 + 3 * line, y + line // 4), FONT, scale, RING_RGB, 1, cv2.LINE_AA
         )
 
     def legend_rows(self) -> list[tuple[str, str, tuple[int, int, int]]]:
-        """(kind of sample mark, text, colour) for each legend row."""
-        rows = [("ring", "tracked wheel center", RING_RGB)]
-        if self.trails:
-            rows += [
-                ("line", f"{name} wheel ({marker} marker): tracked path", colour)
-                for name, marker, colour in zip(WHEEL_NAMES, MARKER_NAMES, TRAIL_RGB, strict=True)
-            ]
-        if self.estimator is not None and self.estimator.has_estimate:
-            rows += [
-                ("thick", "SMAC profile (wheel-center path) so far", ESTIMATE_RGB),
-                ("cross", "SMAC wheel-center estimate", ESTIMATE_RGB),
-            ]
-        return rows
+        """(kind of sample mark, text, colour) for each legend row of this video."""
+        estimate = self.estimator is not None and self.estimator.has_estimate
+        return legend_rows(self.trails, estimate)
 
     def _draw_legend(self, frame: np.ndarray) -> None:
         """Top right, drawn once into a patch and blended into every frame."""
@@ -200,11 +235,9 @@ class Overlay:
         region[:] = np.where(mask, patch, blended)
 
     def _legend_patch(self, frame: np.ndarray):
-        scale, line = self._text_scale(frame)
+        scale, line = self.text
         rows = self.legend_rows()
-        width = max(cv2.getTextSize(text, FONT, scale, 1)[0][0] for _, text, _ in rows)
-        width += 3 * line + 10
-        height = line * len(rows) + 8
+        width, height = _legend_size(rows, scale, line)
         patch = np.full((height, width, 3), PANEL_RGB, np.uint8)
         for i, (kind, text, colour) in enumerate(rows):
             y = line * (i + 1) - line // 4

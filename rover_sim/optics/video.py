@@ -18,6 +18,7 @@ the simulator's truth are computed from that by ``rover_sim.analysis.optical_tru
 from __future__ import annotations
 
 import csv
+import math
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -28,12 +29,12 @@ import cv2
 import mujoco
 import numpy as np
 
-from rover_sim.optics.calibration import Calibration, calibrate_cached
+from rover_sim.optics.calibration import Calibration, calibrate, calibrate_cached
 from rover_sim.optics.codec import Mp4Writer, WebcamStream
-from rover_sim.optics.imaging import CameraModel
-from rover_sim.optics.overlay import Overlay
+from rover_sim.optics.imaging import CameraModel, Window
+from rover_sim.optics.overlay import Overlay, header_size
 from rover_sim.optics.tracking import TRACKED_WHEELS, Status, Tracker, missing_count
-from rover_sim.scene import arena
+from rover_sim.scene import arena, camera
 from rover_sim.scene.scenario import Scenario
 from rover_sim.sim.progress import bar as progress_bar
 
@@ -42,6 +43,41 @@ def frame_samples(t: np.ndarray, fps: float) -> np.ndarray:
     """Indices into the log times ``t`` of the samples nearest to frame times k / fps."""
     k = np.arange(np.ceil(t[0] * fps - 1e-6), np.floor(t[-1] * fps + 1e-6) + 1)
     return np.abs(t[None, :] - (k / fps)[:, None]).argmin(axis=1)
+
+
+def title(scenario: Scenario) -> str:
+    """The video label's words: what ran."""
+    return f"{scenario.name} | {scenario.controller.type} | seed {scenario.seed}"
+
+
+def frame_window(scenario: Scenario) -> Window:
+    """The window (x0, y0, width, height) px of the sensor that the video keeps, as a
+    camera's region of interest: the band of the wheel plane the rover can sweep
+    (``rover_sim.scene.camera.swept_band``) through the scene's pinhole, with room above
+    it for the overlay's label and legend, and at least as wide as they are. Origin and
+    size even (yuv420p, and the Bayer mosaic's phase), within the sensor. Barrel
+    distortion only pulls the band inward."""
+    cam = scenario.camera
+    ground = arena.build_track(scenario).grounds[0]  # the left side, which it sees
+    (x_lo, x_hi), (z_lo, z_hi) = camera.swept_band(scenario, ground)
+    eye = camera.position(scenario, 0.0, ground)
+    scale = camera.focal_px(scenario) / cam.distance  # px/m on the wheel plane
+    cu, cv = (cam.width - 1) / 2, (cam.height - 1) / 2
+    header_w, header_h = header_size(title(scenario), scenario.duration, cam.height)
+    # Image right is world -x, image down world -z.
+    left, right = cu + scale * (eye[0] - x_hi), cu + scale * (eye[0] - x_lo)
+    widen = max(0.0, header_w - (right - left)) / 2
+    x0, x1 = _even_span(left - widen, right + widen, cam.width)
+    top = cv + scale * (eye[2] - z_hi) - header_h
+    y0, y1 = _even_span(top, cv + scale * (eye[2] - z_lo), cam.height)
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def _even_span(lo: float, hi: float, size: int) -> tuple[int, int]:
+    """Even pixel bounds [a, b) within [0, size) (size even) holding pixels lo to hi."""
+    a = max(0, 2 * math.floor(lo / 2))
+    b = min(size, 2 * math.ceil((hi + 1) / 2))
+    return a, b
 
 
 def scene_model(scenario: Scenario) -> mujoco.MjModel:
@@ -115,15 +151,23 @@ def record(
     estimate: bool = True,
     progress: bool = False,
 ) -> OpticalTrack:
-    """Film the run through the scenario's camera model, track the markers, and write the
-    MP4 with overlays (``rover_sim.optics.overlay``) to ``out_path`` (None: track only)."""
+    """Film the run through the scenario's camera model, its :func:`frame_window` of the
+    sensor, track the markers, and write the MP4 with overlays
+    (``rover_sim.optics.overlay``) to ``out_path`` (None: track only). ``calibration``:
+    that window's (:func:`calibration_of`); ValueError if its image is another size."""
     cam = scenario.camera
+    window = frame_window(scenario)
+    if tuple(calibration.image_size) != window[2:]:
+        raise ValueError(
+            "the calibration is for {}x{} px; the video's window is {}x{} px".format(
+                *calibration.image_size, *window[2:]
+            )
+        )
     t = np.asarray(log["t"])
     samples = frame_samples(t, cam.fps)
     n = len(samples)
     tracker = Tracker(calibration)
-    title = f"{scenario.name} | {scenario.controller.type} | seed {scenario.seed}"
-    overlay = Overlay(calibration, tracker, log, trails, estimate, title)
+    overlay = Overlay(calibration, tracker, log, trails, estimate, title(scenario), cam.height)
     pixels = np.full((n, len(TRACKED_WHEELS), 2), np.nan)
     centers = np.full_like(pixels, np.nan)
     status = np.full((n, len(TRACKED_WHEELS)), Status.NOT_FOUND, dtype=np.int8)
@@ -131,12 +175,12 @@ def record(
     poses = LoggedPoses(model, t, log["qpos"])
     speeds = image_speeds(log, samples, calibration.pixels_per_metre())
     first = int(round(t[samples[0]] * cam.fps))
-    with CameraModel(model, cam, scenario.seed, scenario.duration) as camera:
-        width, height = camera.size
+    with CameraModel(model, cam, scenario.seed, scenario.duration, window) as recorder:
+        width, height = recorder.size
         writer = Mp4Writer(out_path, width, height, cam.fps, first) if out_path else None
         stream = (
             WebcamStream(width, height, cam.fps, cam.bitrate)
-            if "compression" in camera.effects
+            if "compression" in recorder.effects
             else None
         )
         encoded: deque[int] = deque()  # frames in the webcam's stream, not yet decoded
@@ -158,7 +202,7 @@ def record(
             writer.write(out)
 
         def process(f: int, subframes: list[np.ndarray]) -> None:
-            frame = camera.develop(subframes, t[samples[f]], key=first + f)
+            frame = recorder.develop(subframes, t[samples[f]], key=first + f)
             if stream is None:
                 finish(f, frame, None)
                 return
@@ -177,7 +221,7 @@ def record(
             with ThreadPoolExecutor(max_workers=1) as stage:
                 pending = None
                 for f in bar:
-                    subframes = camera.expose(poses, t[samples[f]], speeds[f])
+                    subframes = recorder.expose(poses, t[samples[f]], speeds[f])
                     if pending is not None:
                         pending.result()
                     pending = stage.submit(process, f, subframes)
@@ -192,6 +236,12 @@ def record(
     return OpticalTrack(t[samples], samples, centers, pixels, status)
 
 
+def calibration_of(scenario: Scenario) -> Calibration:
+    """A new calibration of the scenario's camera (on the whole sensor), for the video's
+    :func:`frame_window`."""
+    return calibrate(scenario).cropped(frame_window(scenario))
+
+
 def film(
     scenario: Scenario, log: dict, out_dir: str | Path, video: bool = True, progress: bool = False
 ) -> OpticalTrack:
@@ -199,7 +249,7 @@ def film(
     write ``tracked.csv`` and, if ``video``, ``video.mp4``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    calibration = calibrate_cached(scenario, out_dir)
+    calibration = calibrate_cached(scenario, out_dir, frame_window(scenario))
     out_path = out_dir / "video.mp4" if video else None
     track = record(scenario, log, calibration, out_path, progress=progress)
     write_tracked_csv(out_dir / "tracked.csv", track.t, track.centers, track.status)

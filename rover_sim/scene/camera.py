@@ -34,6 +34,10 @@ from rover_sim.scene.scenario import Scenario
 # and the height above the ground the view is centered on (about the chassis).
 ROVER_HALF_LENGTH = 0.3  # m
 VIEW_ABOVE_GROUND = 0.1  # m
+# The video's window (rover_sim.optics.video.frame_window): the chassis top's height above
+# the ground (0.175 m at rest), and the margin around the band the rover sweeps.
+ROVER_HEIGHT = 0.18  # m
+BAND_MARGIN = 0.05  # m
 REFERENCE_HEIGHT = 720  # px, the image height at which px_per_cm holds
 # The room the camera looks into, where MuJoCo's empty background would be black: a pale
 # wall behind the track and a dim floor from under the ground to the camera. Geoms, not a
@@ -64,6 +68,13 @@ def fovy_deg(scenario: Scenario) -> float:
     return math.degrees(2.0 * math.atan(REFERENCE_HEIGHT / 2 / focal_720))
 
 
+def focal_px(scenario: Scenario) -> float:
+    """Focal length of the side camera at its image height, px (the pinhole of
+    :func:`fovy_deg`)."""
+    cam = scenario.camera
+    return cam.px_per_cm * 100.0 * cam.distance * cam.height / REFERENCE_HEIGHT
+
+
 def framed_region(scenario: Scenario) -> tuple[float, float]:
     """x range the rover's wheels can cover during the run, m."""
     x0 = scenario.rover.start_x
@@ -75,10 +86,30 @@ def position(scenario: Scenario, wheel_plane_y: float, ground: np.ndarray) -> np
     """World position of the side camera, m; ``ground``: the left ground polyline (the side
     it sees), covering :func:`framed_region`."""
     lo, hi = framed_region(scenario)
+    z = 0.5 * sum(_ground_range(scenario, ground)) + VIEW_ABOVE_GROUND
+    return np.array([0.5 * (lo + hi), wheel_plane_y + scenario.camera.distance, z])
+
+
+def _ground_range(scenario: Scenario, ground: np.ndarray) -> tuple[float, float]:
+    """Lowest and highest ``ground`` (polyline (N, 2)) height over :func:`framed_region`, m."""
+    lo, hi = framed_region(scenario)
     inside = ground[(ground[:, 0] >= lo) & (ground[:, 0] <= hi), 1]
     heights = np.concatenate([inside, np.interp([lo, hi], *ground.T)])
-    z = 0.5 * (heights.min() + heights.max()) + VIEW_ABOVE_GROUND
-    return np.array([0.5 * (lo + hi), wheel_plane_y + scenario.camera.distance, z])
+    return float(heights.min()), float(heights.max())
+
+
+def swept_band(
+    scenario: Scenario, ground: np.ndarray
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(x, z) ranges, m, of the wheel plane's band the rover can sweep during the run, with
+    a margin: :func:`framed_region` along x, from the lowest ``ground`` (as for
+    :func:`position`) to the chassis top over the highest."""
+    lo, hi = framed_region(scenario)
+    bottom, top = _ground_range(scenario, ground)
+    return (
+        (lo - BAND_MARGIN, hi + BAND_MARGIN),
+        (bottom - BAND_MARGIN, top + ROVER_HEIGHT + BAND_MARGIN),
+    )
 
 
 def add_to_arena(arena: mjcf.RootElement, scenario: Scenario, ground: np.ndarray) -> None:
