@@ -7,12 +7,15 @@ Prints, as markdown tables:
   against MuJoCo's, k1 and k2 recovered against those set, reprojection error;
 - robustness: tracking RMS and max error against the simulator's wheel centers, and the
   rate of wheel-frames without a center, per camera (target: RMS <= 1 mm for the webcam);
-- throughput, all measured in this one run: rendering alone, render + track and
-  render + track + encode for the ideal camera, render + effects + track + encode for
+- throughput, all measured in this one run, on the video's window of the sensor
+  (``rover_sim.optics.video.frame_window``): rendering alone (and, for scale, rendering
+  the whole sensor), render + track and render + track + encode for the ideal camera,
+  render + effects + track + encode for
   the webcam with and without motion blur (target >= 20 frames/s), with the ratio to
   rendering alone and the CPU time per frame (all threads, less sensitive to other load),
-  and the blur's sub-frames per frame (one render each frame: the others are moved from
-  it, ``rover_sim.optics.imaging.MotionShift``).
+  and the blur's sub-frames per frame (one render each frame, and one of the scene
+  without the rover while the lamp moves: the others are moved from it,
+  ``rover_sim.optics.imaging.MotionShift``).
 
 Run: ``.venv/bin/python bench/bench_tracking.py [--duration S]``.
 """
@@ -35,7 +38,15 @@ from rover_sim.analysis import optical_truth
 from rover_sim.optics import imaging
 from rover_sim.optics.calibration import calibrate
 from rover_sim.optics.imaging import EFFECTS, CameraModel
-from rover_sim.optics.video import LoggedPoses, frame_samples, image_speeds, record, scene_model
+from rover_sim.optics.video import (
+    LoggedPoses,
+    calibration_of,
+    frame_samples,
+    frame_window,
+    image_speeds,
+    record,
+    scene_model,
+)
 from rover_sim.scene import names, scenario, scenario_file
 from rover_sim.sim import runner
 
@@ -118,7 +129,7 @@ def main() -> None:
     configs = [("ideal", ideal), *configs, ("motion_blur alone, every 0.25 px", fine)]
     configs.append(("all (webcam default)", webcam))
     for label, sc in configs:
-        calib = calibrate(sc)
+        calib = calibration_of(sc)
         track = record(sc, log, calib)
         fig = optical_truth.figures(track, log)
         flags = ", ".join(f"{k} {v}" for k, v in fig["tracking_flags"].items() if v) or "-"
@@ -133,18 +144,34 @@ def main() -> None:
         )
     table(["camera", "RMS (mm)", "max (mm)", "missing", "flags"], rows)
 
-    # Throughput, all in this process: rendering alone is the reference.
+    # Throughput, all in this process: rendering the video's window alone is the reference.
     model = scene_model(ideal)
     poses = LoggedPoses(model, log["t"], log["qpos"])
-    with CameraModel(model, ideal.camera, ideal.seed, ideal.duration) as cam:
-        for k in samples[:20]:  # warm up the GL context as the pipelines' runs are
-            cam.expose(poses, log["t"][k])
-        _, render_s, render_cpu = timed(lambda: [cam.expose(poses, log["t"][k]) for k in samples])
-    speeds = image_speeds(log, samples, calibrate(ideal).pixels_per_metre())
+    window = frame_window(ideal)
+
+    def render_alone(view) -> tuple[float, float]:
+        with CameraModel(model, ideal.camera, ideal.seed, ideal.duration, view) as cam:
+            for k in samples[:20]:  # warm up the GL context as the pipelines' runs are
+                cam.expose(poses, log["t"][k])
+            _, wall, cpu = timed(lambda: [cam.expose(poses, log["t"][k]) for k in samples])
+        return wall, cpu
+
+    whole_s, whole_cpu = render_alone(None)
+    render_s, render_cpu = render_alone(window)
+    print(f"video window {window[2]}x{window[3]} px at ({window[0]}, {window[1]})\n")
+    speeds = image_speeds(log, samples, calibration_of(ideal).pixels_per_metre())
     fine_blur = scenario_file.replace(webcam, ["camera.blur_step=0.25"])
     no_blur = with_effects(ideal, set(EFFECTS) - {"motion_blur"})
     rows = [
-        ["render alone (ideal)", f"{n / render_s:.1f}", "1.00", f"{1000 * render_cpu / n:.1f}", "1"]
+        [
+            "render alone, whole sensor (ideal)",
+            f"{n / whole_s:.1f}",
+            f"{render_s / whole_s:.2f}",
+            f"{1000 * whole_cpu / n:.1f}",
+            "1",
+        ],
+        ["render alone (ideal)", f"{n / render_s:.1f}", "1.00", f"{1000 * render_cpu / n:.1f}"]
+        + ["1"],
     ]
     cases = [
         ("render + track (ideal)", ideal, False),
@@ -155,10 +182,10 @@ def main() -> None:
     ]
     with tempfile.TemporaryDirectory() as tmp:
         for label, sc, encode in cases:
-            calib = calibrate(sc)
+            calib = calibration_of(sc)
             out = Path(tmp) / "video.mp4" if encode else None
             _, wall, cpu = timed(lambda sc=sc, calib=calib, out=out: record(sc, log, calib, out))
-            with CameraModel(model, sc.camera, sc.seed, sc.duration) as cam:
+            with CameraModel(model, sc.camera, sc.seed, sc.duration, window) as cam:
                 subframes = np.mean([len(cam.subframe_times(0.0, s)) for s in speeds])
             rows.append(
                 [

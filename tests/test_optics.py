@@ -189,7 +189,8 @@ def test_webcam_stream_decodes_every_frame_in_order_at_its_bitrate():
 
 def test_blur_sub_frames_move_the_rover_as_a_render_would():
     """A sub-frame moved from the frame time's render (MotionShift) matches the render at
-    its own instant: 20 ms at 0.2 m/s, a 1.2 px step, leaves a third of the difference."""
+    its own instant: 20 ms at 0.2 m/s, a 1.2 px step, leaves a third of the difference;
+    the static scene stays where it is, but within two pixels of the rover."""
     sc = scenario_file.from_dict(
         {"duration": 2.1, "rover": {"speed": 0.2}, "camera": {"width": 640, "height": 360}}
     )
@@ -199,11 +200,16 @@ def test_blur_sub_frames_move_the_rover_as_a_render_would():
     with imaging.Renderer(model) as renderer:
         shift = imaging.MotionShift(renderer)
         now, later = renderer.render(poses(2.0)), renderer.render(poses(2.02))
-        moved = shift.move(now, poses(2.0), poses(2.02))
+        plate = renderer.render(shift.parked(poses(2.0)))
+        moved = shift.move(now, plate, poses(2.0), poses(2.02))
         markers, _, box = shift._pose(poses(2.0))
     assert abs(shift._pose(poses(2.02))[0][:, 0] - markers[:, 0]).min() > 1.0  # px: it moves
-    (x0, y0), (x1, y1) = box.min(axis=0).astype(int), box.max(axis=0).astype(int)
+    (x0, y0), (x1, y1) = box.astype(int)
     rover = (slice(y0, y1), slice(x0, x1))
     before = np.abs(now[rover].astype(int) - later[rover]).mean()
     after = np.abs(moved[rover].astype(int) - later[rover]).mean()
     assert after < 0.4 * before
+    shown = ((now != plate) | (later != plate)).any(axis=-1).astype(np.uint8)
+    static = cv2.dilate(shown, np.ones((5, 5), np.uint8)) == 0
+    assert static[rover].mean() > 0.3  # ground and wall inside the rover's box
+    np.testing.assert_array_equal(moved[static], now[static])

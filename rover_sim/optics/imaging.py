@@ -22,11 +22,12 @@ brackets; where a value is a choice, not a measurement, it says so):
   within ``blur_step`` px between sub-frames (a shorter smear is one render: it moves
   edges by under a quarter pixel and a centroid not at all). The frame time is rendered
   once and the other sub-frames are made from it by moving the rover's pixels along its
-  image motion (:class:`MotionShift`: the rover's box by its wheels' mean displacement,
-  each left wheel's square by its own), as an exposure sees a rigid motion over 20 ms;
-  a render per sub-frame would cost a render each for a smear of a few pixels. The static
-  scene inside the rover's box moves with it, which shows only at an edge of the ground
-  behind the rover, by the smear's length. [shutter 0.5: 20 ms at
+  image motion over the plate, a render without the rover (:class:`MotionShift`: the
+  body by its wheels' mean displacement, each left wheel's disc by its own), as an
+  exposure sees a rigid motion over 20 ms; a render per sub-frame would cost a render
+  each for a smear of a few pixels. The plate is rendered once, or once a frame while the
+  lamp moves; the static scene stays put. A wheel's turn needs no drawing: what it shows
+  are untextured bodies of revolution about its axle. [shutter 0.5: 20 ms at
   25 fps, the film camera's 180-degree shutter; indoors a webcam's auto exposure runs
   between that and the whole frame period. At the paper's 3 cm/s the wheel centers move
   0.6 mm, 0.35 px, in it: one render at the default half-pixel step, two at 0.25 px.]
@@ -68,7 +69,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from rover_sim.scene import names
+from rover_sim.scene import geometry, names
 from rover_sim.scene.scenario import CameraConfig
 
 # A window of the sensor, (x0, y0, width, height) px: the region of interest a camera reads
@@ -86,6 +87,7 @@ LAMP_CONE_DEG = 80.0
 LAMP_DIFFUSE = 0.6
 HEADLIGHT_WITH_LAMP = 0.3
 DRIFT_STREAM = 2  # the drifts' generator: [seed, DRIFT_STREAM]
+PARK_DEPTH = 10.0  # m the rover sinks for the blur's plate, under the floor and out of view
 # OpenCV's default inversion of the lens model stops after 5 iterations, 0.003 px short
 # at the corners of the default barrel distortion; these converge.
 UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
@@ -206,11 +208,14 @@ class Renderer:
 
 
 class MotionShift:
-    """A sub-frame of a moving rover from the render of another instant: the rover's image
-    box moved by the mean image displacement of its left wheel centers, then each left
-    wheel's square (the side the camera sees) by its own, bilinearly to a fraction of a
-    pixel. Displacements come from the poses' kinematics through the renderer's pinhole
-    camera (image right is world -x, image up world z)."""
+    """A sub-frame of a moving rover from the render of another instant and the plate, a
+    render of the scene without the rover. The rover's pixels are those that differ from
+    the plate (shadows and reflections are off: the rover changes no other pixel), and
+    the plate shows where they were; over it the body's pixels move by the mean image
+    displacement of the left wheel centers, and each left wheel's disc (the side the camera
+    sees) by its own, bilinearly to a fraction of a pixel. Displacements come from the
+    poses' kinematics through the renderer's pinhole camera (image right is world -x,
+    image up world z)."""
 
     def __init__(self, renderer: Renderer):
         m = self.model = renderer.model
@@ -225,17 +230,23 @@ class MotionShift:
             mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or "" for b in range(m.nbody)
         ]
         self.rover_geoms = np.flatnonzero([body_names[b].startswith(prefix) for b in m.geom_bodyid])
+        root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, names.ROOT_ATTACHED)
+        self._root_z = int(m.jnt_qposadr[root]) + 2
         # The left wheels' marker sites, on the wheels' faces the camera sees: their image
         # motion is the markers'.
         self.markers = [
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, names.scoped(s))
             for s in names.MARKERS[:3]
         ]
-        wheels = [
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.scoped(w))
-            for w in names.WHEEL_JOINTS[:3]
-        ]
-        self.wheel_radius = [float(m.geom_rbound[m.geom_bodyid == b].max()) for b in wheels]
+        # The wheel's own disc, its tyre's radius (nothing of the rover lies in front of
+        # it): inside it, the wheel's pixels.
+        self.wheel_radius = geometry.read_geometry(m, names.PREFIX).wheel_radius
+
+    def parked(self, qpos: np.ndarray) -> np.ndarray:
+        """The pose with the rover 10 m under the ground, out of sight: the plate's."""
+        q = qpos.copy()
+        q[self._root_z] -= PARK_DEPTH
+        return q
 
     def _project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Image points (N, 2) px and depths (N,) m of world points (N, 3)."""
@@ -245,37 +256,55 @@ class MotionShift:
         return uv, depth
 
     def _pose(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The left wheels' image centers (3, 2) px and radii (3,) px, and the corners of
+        the rover's image box (2, 2) px."""
         self.data.qpos[:] = qpos
         mujoco.mj_kinematics(self.model, self.data)
         wheels, depth = self._project(self.data.site_xpos[self.markers])
         geoms, gdepth = self._project(self.data.geom_xpos[self.rover_geoms])
-        reach = self.focal * self.model.geom_rbound[self.rover_geoms] / gdepth
-        box = np.concatenate([geoms - reach[:, None], geoms + reach[:, None]])
-        return wheels, self.focal * np.array(self.wheel_radius) / depth, box
+        reach = (self.focal * self.model.geom_rbound[self.rover_geoms] / gdepth)[:, None]
+        box = np.array([(geoms - reach).min(axis=0), (geoms + reach).max(axis=0)])
+        radii = self.focal * self.wheel_radius / depth
+        return wheels, radii, box
 
-    def move(self, frame: np.ndarray, qpos: np.ndarray, to: np.ndarray) -> np.ndarray:
-        """``frame`` (rendered at pose ``qpos``) as it would be at pose ``to``."""
+    def move(
+        self, frame: np.ndarray, plate: np.ndarray, qpos: np.ndarray, to: np.ndarray
+    ) -> np.ndarray:
+        """``frame`` (rendered at pose ``qpos``; ``plate`` the same view without the rover)
+        as it would be at pose ``to``."""
         wheels, radii, box = self._pose(qpos)
         moved = self._pose(to)[0] - wheels  # (3, 2) px
-        out = frame.copy()
         w, h = self.size
-        regions = [(box.min(axis=0), box.max(axis=0), moved.mean(axis=0))]
-        regions += [(c - r - 2, c + r + 2, d) for c, r, d in zip(wheels, radii, moved, strict=True)]
-        for lo, hi, (du, dv) in regions:
-            reach = int(math.ceil(max(abs(du), abs(dv)))) + 1
-            x0, y0 = (max(0, int(math.floor(v)) - reach) for v in lo)
-            x1, y1 = int(math.ceil(hi[0])) + reach + 1, int(math.ceil(hi[1])) + reach + 1
-            x1, y1 = min(w, x1), min(h, y1)
-            if x1 <= x0 or y1 <= y0:
-                continue
-            shift = np.array([[1.0, 0.0, du], [0.0, 1.0, dv]])
-            out[y0:y1, x0:x1] = cv2.warpAffine(
-                frame[y0:y1, x0:x1],
-                shift,
-                (x1 - x0, y1 - y0),
-                flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_REPLICATE,
-            )
+        reach = int(math.ceil(np.abs(moved).max())) + 2
+        x0, y0 = (max(0, int(math.floor(v)) - reach) for v in box[0])
+        x1, y1 = (min(n, int(math.ceil(v)) + reach + 1) for v, n in zip(box[1], (w, h)))
+        out = frame.copy()
+        if x1 <= x0 or y1 <= y0:
+            return out
+        region = (slice(y0, y1), slice(x0, x1))
+        rendered = frame[region].astype(np.float32)
+        background = plate[region]
+        rover = (frame[region] != background).any(axis=-1).astype(np.float32)
+        v, u = np.mgrid[y0:y1, x0:x1]
+        discs = [
+            np.hypot(u - cu, v - cv) <= r + 0.5 for (cu, cv), r in zip(wheels, radii, strict=True)
+        ]
+        # The body by the wheels' mean displacement, then each wheel's disc by its own, over
+        # it: the left wheels are the nearest to the camera. A wheel's turn is not drawn:
+        # all it shows (tyre, ring, marker) are untextured bodies of revolution about its
+        # axle, which a turn leaves as they were, while turning the image patch would turn
+        # the tyre's side seen in perspective too.
+        layers = [(rover * ~np.any(discs, axis=0), moved.mean(axis=0))]
+        layers += [(rover * disc, d) for disc, d in zip(discs, moved, strict=True)]
+        composed = background.astype(np.float32)
+        size, flags = (x1 - x0, y1 - y0), cv2.INTER_LINEAR
+        for mask, (du, dv) in layers:
+            affine = np.array([[1.0, 0.0, du], [0.0, 1.0, dv]])
+            alpha = cv2.warpAffine(mask, affine, size, flags=flags)
+            colour = cv2.warpAffine(rendered * mask[..., None], affine, size, flags=flags)
+            composed *= 1.0 - alpha[..., None]
+            composed += colour
+        out[region] = np.clip(composed + 0.5, 0, 255).astype(np.uint8)
         return out
 
 
@@ -393,6 +422,7 @@ class CameraModel:
         )
         self.renderer = Renderer(model, self.lens.margin if self.lens else (0, 0), window)
         self._shift = MotionShift(self.renderer)
+        self._plate: np.ndarray | None = None
         self.exposure_s = cam.shutter / cam.fps
         self._linear = bool(self.effects & {"motion_blur", "noise", "drift", "light"})
         self._seed = seed
@@ -452,7 +482,10 @@ class CameraModel:
         times = self.subframe_times(t, image_speed)
         if len(times) == 1:
             return [frame]
-        return [self._shift.move(frame, q, qpos_at(ti)) for ti in times]
+        # The plate: once, unless the lamp moves.
+        if self._plate is None or "light" in self.effects:
+            self._plate = self.renderer.render(self._shift.parked(q))
+        return [self._shift.move(frame, self._plate, q, qpos_at(ti)) for ti in times]
 
     def flicker_gain(self, t: float) -> float:
         """The lamp's mean intensity over the exposure centered on t, relative to its mean."""
