@@ -1,7 +1,7 @@
 """docs/figures/camera_realistic.png: one frame of the carpet step as the webcam model
 records it (``camera.realistic = true``: lens, blur, Bayer sensor noise, drift, lamp,
-H.264 at the webcam bitrate), decoded as the tracker sees it, no overlay; below it, the
-wheels at twice the size, pixels kept.
+H.264 at the webcam bitrate), in the video's window of the sensor, decoded as the tracker
+sees it, no overlay; below it, the wheels at twice the size, pixels kept.
 
 Run: ``.venv/bin/python scripts/render_camera_figure.py [--time S] [--out PATH]``.
 """
@@ -21,11 +21,17 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rover_sim.optics.calibration import calibrate
 from rover_sim.optics.codec import WebcamStream
 from rover_sim.optics.imaging import CameraModel
 from rover_sim.optics.tracking import Status, Tracker
-from rover_sim.optics.video import LoggedPoses, frame_samples, image_speeds, scene_model
+from rover_sim.optics.video import (
+    LoggedPoses,
+    calibration_of,
+    frame_samples,
+    frame_window,
+    image_speeds,
+    scene_model,
+)
 from rover_sim.scene import scenario_file
 from rover_sim.sim import runner
 
@@ -40,12 +46,12 @@ def main() -> None:
     sc = scenario_file.replace(scenario_file.load("step_carpet"), ["camera.realistic=true"])
     sc = scenario_file.replace(sc, [f"duration={args.time + 1.0}"])
     log = runner.run(sc).log
-    calib = calibrate(sc)
+    calib = calibration_of(sc)
     model = scene_model(sc)
     poses = LoggedPoses(model, log["t"], log["qpos"])
     samples = frame_samples(log["t"], sc.camera.fps)
     speeds = image_speeds(log, samples, calib.pixels_per_metre())
-    with CameraModel(model, sc.camera, sc.seed, sc.duration) as cam:
+    with CameraModel(model, sc.camera, sc.seed, sc.duration, frame_window(sc)) as cam:
         stream = WebcamStream(*cam.size, sc.camera.fps, sc.camera.bitrate)
         for f, k in enumerate(samples):  # the stream from its start: its key frames, its rate
             frame = cam.develop(cam.expose(poses, log["t"][k], speeds[f]), log["t"][k], f)
@@ -56,7 +62,7 @@ def main() -> None:
     print(f"t = {log['t'][k]:.2f} s, markers: {[Status(s).name for s in status]}")
     u, v = np.nanmean(pixels, axis=0).astype(int)
     w, h = cam.size
-    half_w, half_h = w // 4, h // 6
+    half_w, half_h = w // 4, h // 4
     u = int(np.clip(u, half_w, w - half_w))
     v = int(np.clip(v, half_h, h - half_h))
     crop = rgb[v - half_h : v + half_h, u - half_w : u + half_w]
