@@ -53,6 +53,7 @@ def text_scale(sensor_height: int) -> tuple[float, int]:
 
 
 def label_text(title: str, t: float) -> str:
+    """The label's line: what ran, and the frame's time ``t`` (s)."""
     return f"{title}   t = {t:6.2f} s".strip()
 
 

@@ -10,6 +10,10 @@ second sample), and the tracked centers carry that sample's time so that they co
 with the truth at the same instant. Sub-frames of a blurred exposure take the poses
 between samples, interpolated on the joints' manifold. MP4s are H.264 in yuv420p.
 
+The video is a window of the sensor, the region of interest around the scene
+(:func:`frame_window`), and the calibration beside it is that window's
+(:meth:`Calibration.cropped`): the board is calibrated on the whole sensor.
+
 :func:`film` is the pipeline a run uses: calibrate (cached), record, write
 ``tracked.csv`` (and ``video.mp4``), return the :class:`OpticalTrack`. Figures against
 the simulator's truth are computed from that by ``rover_sim.analysis.optical_truth``.
