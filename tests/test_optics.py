@@ -201,7 +201,7 @@ def test_blur_sub_frames_move_the_rover_as_a_render_would():
         shift = imaging.MotionShift(renderer)
         now, later = renderer.render(poses(2.0)), renderer.render(poses(2.02))
         plate = renderer.render(shift.parked(poses(2.0)))
-        moved = shift.move(now, plate, poses(2.0), poses(2.02))
+        (moved,) = shift.move(now, plate, poses(2.0), [poses(2.02)])
         markers, _, box = shift._pose(poses(2.0))
     assert abs(shift._pose(poses(2.02))[0][:, 0] - markers[:, 0]).min() > 1.0  # px: it moves
     (x0, y0), (x1, y1) = box.astype(int)

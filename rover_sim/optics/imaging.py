@@ -268,43 +268,55 @@ class MotionShift:
         return wheels, radii, box
 
     def move(
-        self, frame: np.ndarray, plate: np.ndarray, qpos: np.ndarray, to: np.ndarray
-    ) -> np.ndarray:
+        self, frame: np.ndarray, plate: np.ndarray, qpos: np.ndarray, to: Sequence[np.ndarray]
+    ) -> list[np.ndarray]:
         """``frame`` (rendered at pose ``qpos``; ``plate`` the same view without the rover)
-        as it would be at pose ``to``."""
+        as it would be at each pose of ``to``."""
         wheels, radii, box = self._pose(qpos)
-        moved = self._pose(to)[0] - wheels  # (3, 2) px
+        moves = [self._pose(q)[0] - wheels for q in to]  # (3, 2) px each
         w, h = self.size
-        reach = int(math.ceil(np.abs(moved).max())) + 2
+        reach = int(math.ceil(np.abs(moves).max(initial=0.0))) + 2
         x0, y0 = (max(0, int(math.floor(v)) - reach) for v in box[0])
         x1, y1 = (min(n, int(math.ceil(v)) + reach + 1) for v, n in zip(box[1], (w, h)))
-        out = frame.copy()
         if x1 <= x0 or y1 <= y0:
-            return out
+            return [frame] * len(to)
         region = (slice(y0, y1), slice(x0, x1))
+        background = plate[region].astype(np.float32)
+        rover = (frame[region] != plate[region]).any(axis=-1).astype(np.float32)
         rendered = frame[region].astype(np.float32)
-        background = plate[region]
-        rover = (frame[region] != background).any(axis=-1).astype(np.float32)
-        v, u = np.mgrid[y0:y1, x0:x1]
-        discs = [
-            np.hypot(u - cu, v - cv) <= r + 0.5 for (cu, cv), r in zip(wheels, radii, strict=True)
-        ]
         # The body by the wheels' mean displacement, then each wheel's disc by its own, over
-        # it: the left wheels are the nearest to the camera. A wheel's turn is not drawn:
-        # all it shows (tyre, ring, marker) are untextured bodies of revolution about its
-        # axle, which a turn leaves as they were, while turning the image patch would turn
-        # the tyre's side seen in perspective too.
-        layers = [(rover * ~np.any(discs, axis=0), moved.mean(axis=0))]
-        layers += [(rover * disc, d) for disc, d in zip(discs, moved, strict=True)]
-        composed = background.astype(np.float32)
-        size, flags = (x1 - x0, y1 - y0), cv2.INTER_LINEAR
-        for mask, (du, dv) in layers:
-            affine = np.array([[1.0, 0.0, du], [0.0, 1.0, dv]])
-            alpha = cv2.warpAffine(mask, affine, size, flags=flags)
-            colour = cv2.warpAffine(rendered * mask[..., None], affine, size, flags=flags)
-            composed *= 1.0 - alpha[..., None]
-            composed += colour
-        out[region] = np.clip(composed + 0.5, 0, 255).astype(np.uint8)
+        # it (the left wheels are the nearest to the camera), in a square that holds the
+        # disc wherever it moves. A wheel's turn is not drawn: all it shows (tyre, ring,
+        # marker) are untextured bodies of revolution about its axle, which a turn leaves
+        # as they were, while turning the image patch would turn the tyre's side seen in
+        # perspective too.
+        squares, discs = [], []
+        for (cu, cv), r in zip(wheels - [x0, y0], radii, strict=True):
+            half = r + reach + 1
+            rows = slice(*np.clip([int(cv - half), int(cv + half) + 2], 0, y1 - y0))
+            cols = slice(*np.clip([int(cu - half), int(cu + half) + 2], 0, x1 - x0))
+            v, u = np.ogrid[rows, cols]
+            disc = (np.hypot(u - cu, v - cv) <= r + 0.5).astype(np.float32)
+            disc *= rover[rows, cols]
+            rover[rows, cols] -= disc
+            squares.append((rows, cols))
+            discs.append(disc)
+        layers = [((slice(None), slice(None)), rover), *zip(squares, discs, strict=True)]
+        layers = [(win, mask, rendered[win] * mask[..., None]) for win, mask in layers]
+        out = []
+        for moved in moves:
+            composed = background.copy()
+            for (win, mask, colour), (du, dv) in zip(layers, [moved.mean(axis=0), *moved]):
+                below = composed[win]
+                size = below.shape[1::-1]
+                shift = np.array([[1.0, 0.0, du], [0.0, 1.0, dv]])
+                alpha = cv2.warpAffine(mask, shift, size, flags=cv2.INTER_LINEAR)
+                below *= cv2.merge([1.0 - alpha] * 3)
+                below += cv2.warpAffine(colour, shift, size, flags=cv2.INTER_LINEAR)
+            moved_frame = frame.copy()
+            composed += 0.5
+            moved_frame[region] = np.clip(composed, 0, 255).astype(np.uint8)
+            out.append(moved_frame)
         return out
 
 
@@ -485,7 +497,7 @@ class CameraModel:
         # The plate: once, unless the lamp moves.
         if self._plate is None or "light" in self.effects:
             self._plate = self.renderer.render(self._shift.parked(q))
-        return [self._shift.move(frame, self._plate, q, qpos_at(ti)) for ti in times]
+        return self._shift.move(frame, self._plate, q, [qpos_at(ti) for ti in times])
 
     def flicker_gain(self, t: float) -> float:
         """The lamp's mean intensity over the exposure centered on t, relative to its mean."""
