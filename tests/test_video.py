@@ -224,3 +224,21 @@ def test_frame_shows_a_room_a_label_and_a_legend(result):
     assert "SMAC wheel-center estimate" in texts and len(texts) == 6
     bare = {k: log[k] for k in ("t", "wheel_center_true")}
     assert len(Overlay(calib, tracker, bare, trails=False).legend_rows()) == 1
+
+
+def test_calibration_is_cached_for_its_window(tmp_path, monkeypatch):
+    """calibration.json is reused for the same camera and window, remade for another."""
+    from rover_sim.optics import calibration
+
+    sc = scenario_file.from_dict(CLIP)
+    window = video.frame_window(sc)
+    made = calibration.calibrate_cached(sc, tmp_path, window)
+    assert made.image_size == window[2:]
+
+    def refuse(_):
+        raise AssertionError("calibrated again")
+
+    monkeypatch.setattr(calibration, "calibrate", refuse)
+    assert calibration.calibrate_cached(sc, tmp_path, window).setup == made.setup
+    with pytest.raises(AssertionError, match="calibrated again"):
+        calibration.calibrate_cached(sc, tmp_path, (window[0] + 2, *window[1:]))
