@@ -22,11 +22,12 @@ brackets; where a value is a choice, not a measurement, it says so):
   within ``blur_step`` px between sub-frames (a shorter smear is one render: it moves
   edges by under a quarter pixel and a centroid not at all). The frame time is rendered
   once and the other sub-frames are made from it by moving the rover's pixels along its
-  image motion (:class:`MotionShift`: the rover's box by its wheels' mean displacement,
-  each left wheel's square by its own), as an exposure sees a rigid motion over 20 ms;
-  a render per sub-frame would cost a render each for a smear of a few pixels. The static
-  scene inside the rover's box moves with it, which shows only at an edge of the ground
-  behind the rover, by the smear's length. [shutter 0.5: 20 ms at
+  image motion over the plate, a render without the rover (:class:`MotionShift`: the
+  body by its wheels' mean displacement, each left wheel's disc by its own), as an
+  exposure sees a rigid motion over 20 ms; a render per sub-frame would cost a render
+  each for a smear of a few pixels. The plate is rendered once, or once a frame while the
+  lamp moves; the static scene stays put. A wheel's turn needs no drawing: what it shows
+  are untextured bodies of revolution about its axle. [shutter 0.5: 20 ms at
   25 fps, the film camera's 180-degree shutter; indoors a webcam's auto exposure runs
   between that and the whole frame period. At the paper's 3 cm/s the wheel centers move
   0.6 mm, 0.35 px, in it: one render at the default half-pixel step, two at 0.25 px.]
@@ -68,9 +69,12 @@ import cv2
 import mujoco
 import numpy as np
 
-from rover_sim.scene import names
+from rover_sim.scene import geometry, names
 from rover_sim.scene.scenario import CameraConfig
 
+# A window of the sensor, (x0, y0, width, height) px: the region of interest a camera reads
+# out (``rover_sim.optics.video.frame_window``), or the whole sensor.
+Window = tuple[int, int, int, int]
 EFFECTS = ("distortion", "motion_blur", "noise", "drift", "light", "compression")
 MAX_SUBFRAMES = 16
 # Where the lamp hangs: towards the camera from the marker plane, and above the camera;
@@ -83,6 +87,7 @@ LAMP_CONE_DEG = 80.0
 LAMP_DIFFUSE = 0.6
 HEADLIGHT_WITH_LAMP = 0.3
 DRIFT_STREAM = 2  # the drifts' generator: [seed, DRIFT_STREAM]
+PARK_DEPTH = 10.0  # m the rover sinks for the blur's plate, under the floor and out of view
 # OpenCV's default inversion of the lens model stops after 5 iterations, 0.003 px short
 # at the corners of the default barrel distortion; these converge.
 UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
@@ -103,11 +108,26 @@ def side_camera(model: mujoco.MjModel) -> tuple[int, float]:
     return camera, (height / 2) / math.tan(math.radians(model.cam_fovy[camera]) / 2)
 
 
-def intrinsics(focal_px: float, size: tuple[int, int]) -> np.ndarray:
-    """OpenCV camera matrix (3, 3) of a MuJoCo render of (width, height) px: square pixels,
-    principal point at the image center in OpenCV's convention (pixel centers at integers)."""
-    w, h = size
-    return np.array([[focal_px, 0, (w - 1) / 2], [0, focal_px, (h - 1) / 2], [0, 0, 1.0]])
+def sensor_size(model: mujoco.MjModel) -> tuple[int, int]:
+    """(width, height) px of the whole sensor: the scene's offscreen frame size."""
+    return int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
+
+
+def full_window(model: mujoco.MjModel) -> Window:
+    """The window that is the whole sensor."""
+    return (0, 0, *sensor_size(model))
+
+
+def principal_point(sensor: tuple[int, int], window: Window) -> np.ndarray:
+    """(cx, cy) px of MuJoCo's camera in a ``window`` of a sensor of (width, height) px: the
+    sensor's center in OpenCV's convention (pixel centers at integers), less the window's
+    origin."""
+    return np.array([(sensor[0] - 1) / 2 - window[0], (sensor[1] - 1) / 2 - window[1]])
+
+
+def intrinsics(focal_px: float, principal: np.ndarray) -> np.ndarray:
+    """OpenCV camera matrix (3, 3): square pixels, principal point ``principal`` (cx, cy)."""
+    return np.array([[focal_px, 0, principal[0]], [0, focal_px, principal[1]], [0, 0, 1.0]])
 
 
 def _srgb_decode(v: np.ndarray) -> np.ndarray:
@@ -136,18 +156,32 @@ def encode(linear: np.ndarray) -> np.ndarray:
 class Renderer:
     """Ideal pinhole RGB frames (H, W, 3) uint8 of ``side_camera`` for joint positions ``qpos``.
 
-    ``margin`` (mx, my) px widens the frame on every side at the same focal length, so
-    the image center stays the principal point. The renderer keeps its own copy of the
-    model: its field of view, frame size and lights change. Only kinematics run per
-    frame; shadows, reflections and the skybox are off. Use it from the thread that made it.
+    ``window`` (default: the whole sensor, the scene's offscreen size) is the part of the
+    sensor rendered, and ``margin`` (mx, my) px widens it on every side, at the same focal
+    length and with the principal point where the whole sensor has it (``principal``, in
+    the rendered image): MuJoCo's camera intrinsics (``cam_sensorsize`` and
+    ``cam_intrinsic``, in pixel units) give the off-center frustum, so only the window's
+    pixels are drawn. The renderer keeps its own copy of the model: its intrinsics, frame
+    size and lights change. Only kinematics run per frame; shadows, reflections and the
+    skybox are off. Use it from the thread that made it.
     """
 
-    def __init__(self, model: mujoco.MjModel, margin: tuple[int, int] = (0, 0)):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        margin: tuple[int, int] = (0, 0),
+        window: Window | None = None,
+    ):
         self.model = m = copy.copy(model)
         self.camera, self.focal_px = side_camera(m)
-        out_w, out_h = int(m.vis.global_.offwidth), int(m.vis.global_.offheight)
-        self.width, self.height = out_w + 2 * margin[0], out_h + 2 * margin[1]
-        m.cam_fovy[self.camera] = math.degrees(2 * math.atan(self.height / 2 / self.focal_px))
+        x0, y0, w, h = window or full_window(m)
+        self.width, self.height = w + 2 * margin[0], h + 2 * margin[1]
+        self.principal = principal_point(sensor_size(m), (x0, y0, w, h)) + margin
+        # MuJoCo's principal offset is from the image center, positive towards image left
+        # and up (tests/test_optics.py checks a window against the crop of a whole render).
+        offset = (np.array([self.width, self.height]) - 1) / 2 - self.principal
+        m.cam_sensorsize[self.camera] = (self.width, self.height)
+        m.cam_intrinsic[self.camera] = (self.focal_px, self.focal_px, *offset)
         m.vis.global_.offwidth, m.vis.global_.offheight = self.width, self.height
         self.data = mujoco.MjData(m)
         self._renderer = mujoco.Renderer(m, self.height, self.width)
@@ -174,17 +208,20 @@ class Renderer:
 
 
 class MotionShift:
-    """A sub-frame of a moving rover from the render of another instant: the rover's image
-    box moved by the mean image displacement of its left wheel centers, then each left
-    wheel's square (the side the camera sees) by its own, bilinearly to a fraction of a
-    pixel. Displacements come from the poses' kinematics through the renderer's pinhole
-    camera (image right is world -x, image up world z)."""
+    """A sub-frame of a moving rover from the render of another instant and the plate, a
+    render of the scene without the rover. The rover's pixels are those that differ from
+    the plate (shadows and reflections are off: the rover changes no other pixel), and
+    the plate shows where they were; over it the body's pixels move by the mean image
+    displacement of the left wheel centers, and each left wheel's disc (the side the camera
+    sees) by its own, bilinearly to a fraction of a pixel. Displacements come from the
+    poses' kinematics through the renderer's pinhole camera (image right is world -x,
+    image up world z)."""
 
     def __init__(self, renderer: Renderer):
         m = self.model = renderer.model
         self.data = mujoco.MjData(m)
         self.focal = renderer.focal_px
-        self.center = np.array([(renderer.width - 1) / 2, (renderer.height - 1) / 2])
+        self.center = renderer.principal
         self.size = (renderer.width, renderer.height)
         cam = renderer.camera
         self.eye = m.cam_pos[cam].copy()
@@ -193,17 +230,23 @@ class MotionShift:
             mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or "" for b in range(m.nbody)
         ]
         self.rover_geoms = np.flatnonzero([body_names[b].startswith(prefix) for b in m.geom_bodyid])
+        root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, names.ROOT_ATTACHED)
+        self._root_z = int(m.jnt_qposadr[root]) + 2
         # The left wheels' marker sites, on the wheels' faces the camera sees: their image
         # motion is the markers'.
         self.markers = [
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, names.scoped(s))
             for s in names.MARKERS[:3]
         ]
-        wheels = [
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.scoped(w))
-            for w in names.WHEEL_JOINTS[:3]
-        ]
-        self.wheel_radius = [float(m.geom_rbound[m.geom_bodyid == b].max()) for b in wheels]
+        # The wheel's own disc, its tyre's radius (nothing of the rover lies in front of
+        # it): inside it, the wheel's pixels.
+        self.wheel_radius = geometry.read_geometry(m, names.PREFIX).wheel_radius
+
+    def parked(self, qpos: np.ndarray) -> np.ndarray:
+        """The pose with the rover 10 m under the ground, out of sight: the plate's."""
+        q = qpos.copy()
+        q[self._root_z] -= PARK_DEPTH
+        return q
 
     def _project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Image points (N, 2) px and depths (N,) m of world points (N, 3)."""
@@ -213,37 +256,67 @@ class MotionShift:
         return uv, depth
 
     def _pose(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The left wheels' image centers (3, 2) px and radii (3,) px, and the corners of
+        the rover's image box (2, 2) px."""
         self.data.qpos[:] = qpos
         mujoco.mj_kinematics(self.model, self.data)
         wheels, depth = self._project(self.data.site_xpos[self.markers])
         geoms, gdepth = self._project(self.data.geom_xpos[self.rover_geoms])
-        reach = self.focal * self.model.geom_rbound[self.rover_geoms] / gdepth
-        box = np.concatenate([geoms - reach[:, None], geoms + reach[:, None]])
-        return wheels, self.focal * np.array(self.wheel_radius) / depth, box
+        reach = (self.focal * self.model.geom_rbound[self.rover_geoms] / gdepth)[:, None]
+        box = np.array([(geoms - reach).min(axis=0), (geoms + reach).max(axis=0)])
+        radii = self.focal * self.wheel_radius / depth
+        return wheels, radii, box
 
-    def move(self, frame: np.ndarray, qpos: np.ndarray, to: np.ndarray) -> np.ndarray:
-        """``frame`` (rendered at pose ``qpos``) as it would be at pose ``to``."""
+    def move(
+        self, frame: np.ndarray, plate: np.ndarray, qpos: np.ndarray, to: Sequence[np.ndarray]
+    ) -> list[np.ndarray]:
+        """``frame`` (rendered at pose ``qpos``; ``plate`` the same view without the rover)
+        as it would be at each pose of ``to``."""
         wheels, radii, box = self._pose(qpos)
-        moved = self._pose(to)[0] - wheels  # (3, 2) px
-        out = frame.copy()
+        moves = [self._pose(q)[0] - wheels for q in to]  # (3, 2) px each
         w, h = self.size
-        regions = [(box.min(axis=0), box.max(axis=0), moved.mean(axis=0))]
-        regions += [(c - r - 2, c + r + 2, d) for c, r, d in zip(wheels, radii, moved, strict=True)]
-        for lo, hi, (du, dv) in regions:
-            reach = int(math.ceil(max(abs(du), abs(dv)))) + 1
-            x0, y0 = (max(0, int(math.floor(v)) - reach) for v in lo)
-            x1, y1 = int(math.ceil(hi[0])) + reach + 1, int(math.ceil(hi[1])) + reach + 1
-            x1, y1 = min(w, x1), min(h, y1)
-            if x1 <= x0 or y1 <= y0:
-                continue
-            shift = np.array([[1.0, 0.0, du], [0.0, 1.0, dv]])
-            out[y0:y1, x0:x1] = cv2.warpAffine(
-                frame[y0:y1, x0:x1],
-                shift,
-                (x1 - x0, y1 - y0),
-                flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_REPLICATE,
-            )
+        reach = int(math.ceil(np.abs(moves).max(initial=0.0))) + 2
+        x0, y0 = (max(0, int(math.floor(v)) - reach) for v in box[0])
+        x1, y1 = (min(n, int(math.ceil(v)) + reach + 1) for v, n in zip(box[1], (w, h)))
+        if x1 <= x0 or y1 <= y0:
+            return [frame] * len(to)
+        region = (slice(y0, y1), slice(x0, x1))
+        background = plate[region].astype(np.float32)
+        rover = (frame[region] != plate[region]).any(axis=-1).astype(np.float32)
+        rendered = frame[region].astype(np.float32)
+        # The body by the wheels' mean displacement, then each wheel's disc by its own, over
+        # it (the left wheels are the nearest to the camera), in a square that holds the
+        # disc wherever it moves. A wheel's turn is not drawn: all it shows (tyre, ring,
+        # marker) are untextured bodies of revolution about its axle, which a turn leaves
+        # as they were, while turning the image patch would turn the tyre's side seen in
+        # perspective too.
+        squares, discs = [], []
+        for (cu, cv), r in zip(wheels - [x0, y0], radii, strict=True):
+            half = r + reach + 1
+            rows = slice(*np.clip([int(cv - half), int(cv + half) + 2], 0, y1 - y0))
+            cols = slice(*np.clip([int(cu - half), int(cu + half) + 2], 0, x1 - x0))
+            v, u = np.ogrid[rows, cols]
+            disc = (np.hypot(u - cu, v - cv) <= r + 0.5).astype(np.float32)
+            disc *= rover[rows, cols]
+            rover[rows, cols] -= disc
+            squares.append((rows, cols))
+            discs.append(disc)
+        layers = [((slice(None), slice(None)), rover), *zip(squares, discs, strict=True)]
+        layers = [(win, mask, rendered[win] * mask[..., None]) for win, mask in layers]
+        out = []
+        for moved in moves:
+            composed = background.copy()
+            for (win, mask, colour), (du, dv) in zip(layers, [moved.mean(axis=0), *moved]):
+                below = composed[win]
+                size = below.shape[1::-1]
+                shift = np.array([[1.0, 0.0, du], [0.0, 1.0, dv]])
+                alpha = cv2.warpAffine(mask, shift, size, flags=cv2.INTER_LINEAR)
+                below *= cv2.merge([1.0 - alpha] * 3)
+                below += cv2.warpAffine(colour, shift, size, flags=cv2.INTER_LINEAR)
+            moved_frame = frame.copy()
+            composed += 0.5
+            moved_frame[region] = np.clip(composed, 0, 255).astype(np.uint8)
+            out.append(moved_frame)
         return out
 
 
@@ -260,16 +333,26 @@ def mosaic(rgb: np.ndarray) -> np.ndarray:
 
 
 class Lens:
-    """Brown-Conrady distortion (OpenCV's k1, k2, p1, p2) of an ideal image of ``size``.
+    """Brown-Conrady distortion (OpenCV's k1, k2, p1, p2) of an ideal image of ``size``,
+    about ``principal`` (cx, cy) px (default: the image center; a window of the sensor has
+    the sensor's).
 
     ``margin`` (mx, my) is how far beyond the recorded frame the lens reaches into the
     ideal image; :meth:`apply` and :meth:`apply_mosaic` take an ideal image that large on
     every side. Both resample the rendered display values, as image warps usually do.
     """
 
-    def __init__(self, focal_px: float, size: tuple[int, int], coeffs: Sequence[float]):
+    def __init__(
+        self,
+        focal_px: float,
+        size: tuple[int, int],
+        coeffs: Sequence[float],
+        principal: np.ndarray | None = None,
+    ):
         w, h = size
-        self.K = intrinsics(focal_px, size)
+        if principal is None:
+            principal = principal_point(size, (0, 0, w, h))
+        self.K = intrinsics(focal_px, principal)
         self.dist = np.array([*coeffs, 0.0], dtype=float)
         u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
         recorded = np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2)
@@ -326,21 +409,32 @@ class CameraModel:
     developing (numpy and OpenCV, any thread) can overlap: :meth:`expose` renders the
     sub-frames of one exposure, :meth:`develop` turns them into the recorded RGB frame
     (H, W, 3) uint8. ``duration`` (s) is how long the drifts must be drawn for; ``seed``
-    is the run's.
+    is the run's; ``window`` the part of the sensor recorded (default: all of it), with
+    even x0 and y0 so that its Bayer mosaic starts on a red site as the sensor's does.
     """
 
-    def __init__(self, model: mujoco.MjModel, cam: CameraConfig, seed: int, duration: float):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        cam: CameraConfig,
+        seed: int,
+        duration: float,
+        window: Window | None = None,
+    ):
         self.effects = enabled(cam)
         self.config = cam
-        self.size = size = (int(model.vis.global_.offwidth), int(model.vis.global_.offheight))
+        window = window or full_window(model)
+        self.size = size = window[2:]
         cam_id, focal = side_camera(model)
+        principal = principal_point(sensor_size(model), window)
         self.lens = (
-            Lens(focal, size, (cam.k1, cam.k2, cam.p1, cam.p2))
+            Lens(focal, size, (cam.k1, cam.k2, cam.p1, cam.p2), principal)
             if "distortion" in self.effects
             else None
         )
-        self.renderer = Renderer(model, self.lens.margin if self.lens else (0, 0))
+        self.renderer = Renderer(model, self.lens.margin if self.lens else (0, 0), window)
         self._shift = MotionShift(self.renderer)
+        self._plate: np.ndarray | None = None
         self.exposure_s = cam.shutter / cam.fps
         self._linear = bool(self.effects & {"motion_blur", "noise", "drift", "light"})
         self._seed = seed
@@ -400,7 +494,10 @@ class CameraModel:
         times = self.subframe_times(t, image_speed)
         if len(times) == 1:
             return [frame]
-        return [self._shift.move(frame, q, qpos_at(ti)) for ti in times]
+        # The plate: once, unless the lamp moves.
+        if self._plate is None or "light" in self.effects:
+            self._plate = self.renderer.render(self._shift.parked(q))
+        return self._shift.move(frame, self._plate, q, [qpos_at(ti) for ti in times])
 
     def flicker_gain(self, t: float) -> float:
         """The lamp's mean intensity over the exposure centered on t, relative to its mean."""
