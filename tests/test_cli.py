@@ -1,18 +1,12 @@
 """The command line as a user calls it."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
+import cli_runner
 import numpy as np
 import pytest
 
-EXE = str(Path(sys.executable).with_name("rover-sim"))
-
-
-def cli(*args, cwd=None):
-    return subprocess.run([EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+cli = cli_runner.run
 
 
 def test_run_writes_spec_outputs(tmp_path):

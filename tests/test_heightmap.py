@@ -3,11 +3,10 @@ read once, a run's id following its contents, and hostile map files refused in o
 
 import os
 import struct
-import subprocess
-import sys
 import time
 import zlib
 
+import cli_runner
 import mujoco
 import numpy as np
 import pytest
@@ -205,16 +204,7 @@ def test_the_map_is_read_once_and_a_swapped_file_changes_nothing(tmp_path):
     arena.build(scn)  # reads no file: a garbage map.npy would fail it otherwise
 
 
-def cli(*args, cwd):
-    env = {**os.environ, "PYTHONPATH": os.getcwd()}
-    return subprocess.run(
-        [sys.executable, "-m", "rover_sim.cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=env,
-        timeout=300,
-    )
+cli = cli_runner.run
 
 
 @pytest.mark.slow

@@ -4,9 +4,9 @@ line on stderr and exit code 2, no traceback, and no -wal/-shm file left behind.
 import os
 import sqlite3
 import subprocess
-import sys
 from pathlib import Path
 
+import cli_runner
 import pytest
 
 from rover_sim.studies import sweep
@@ -22,16 +22,7 @@ seeds = 1
 AS_ROOT = pytest.mark.skipif(os.geteuid() == 0, reason="root writes to read-only files")
 
 
-def cli(*args):
-    """The CLI of this checkout (not the venv's console script, which may be another's)."""
-    env = os.environ | {"PYTHONPATH": str(ROOT)}
-    return subprocess.run(
-        [sys.executable, "-m", "rover_sim.cli", *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+cli = cli_runner.run
 
 
 def refused(p: subprocess.CompletedProcess, *words: str) -> str:

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import cli_runner
 import pytest
 
 from rover_sim.studies import outputs
@@ -17,8 +18,7 @@ EXE = str(Path(sys.executable).with_name("rover-sim"))
 SHORT = ["--set", "duration=1"]
 
 
-def cli(*args, cwd=None):
-    return subprocess.run([EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+cli = cli_runner.run
 
 
 def one_line_exit_2(p) -> str:

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cli_runner
 import mujoco
 import pytest
 
@@ -18,7 +19,6 @@ from rover_sim.sim import provenance
 from rover_sim.studies import sweep
 from rover_sim.studies.store import Store, mixed_versions, scalars
 
-EXE = str(Path(sys.executable).with_name("rover-sim"))
 # A store's -wal and -shm files belong to the connections open on it (this test's readers,
 # closed when collected): copying them races with their removal, and the closed writer
 # left everything in the database file.
@@ -43,8 +43,7 @@ LIBRARIES = ("mujoco", "numpy", "scipy", "numba", "llvmlite", "dm_control", "ope
 STUDY = 'scenarios = ["step_carpet"]\ncontrollers = ["fixed"]\nseeds = 2\n'
 
 
-def cli(*args):
-    return subprocess.run([EXE, *args], capture_output=True, text=True, timeout=600)
+cli = cli_runner.run
 
 
 @pytest.fixture(scope="module")

@@ -5,16 +5,14 @@ for its run's duration, every link resolving; it keeps a screenshot of the first
 
 import html.parser
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
+import cli_runner
 import pytest
 
 from rover_sim.studies import compare
 
-EXE = str(Path(sys.executable).with_name("rover-sim"))
 SMALL_CAMERA = ["--set", "camera.width=640", "--set", "camera.height=360"]
 STUDY = """
 scenarios = ["step_carpet"]
@@ -27,8 +25,7 @@ keep = "none"
 """
 
 
-def cli(*args):
-    return subprocess.run([EXE, *args], capture_output=True, text=True, timeout=600)
+cli = cli_runner.run
 
 
 class Links(html.parser.HTMLParser):

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import cli_runner
 import pytest
 
 from rover_sim.sim import provenance
@@ -39,8 +40,7 @@ TIMING = {
 WHEN = {"utc", "command"}  # of the provenance: when, and by which command, a run was made
 
 
-def cli(*args, cwd=None):
-    return subprocess.run([EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+cli = cli_runner.run
 
 
 def rows(out: Path) -> dict[str, dict]:
