@@ -274,7 +274,7 @@ def _sweep_outputs(args: argparse.Namespace, study, result) -> int:
         result.summaries(), out, study.controllers[0], mixed_versions(result.rows.values())
     )
     print(f"table: {paths['markdown']} and {paths['csv']}")
-    limits = compare.success_limits(result)
+    limits = compare.success_limits(result) if study.search is None else _search_limits(result)
     if limits:
         outputs.write_atomic(out / "limits.md", limits.encode())
         print(limits)
@@ -297,10 +297,22 @@ def _sweep_outputs(args: argparse.Namespace, study, result) -> int:
             figures.run_figures(result, out / "figures")
             + figures.grid_figures(result, out / "figures")
             + figures.sweep_figures(result, out / "figures")
+            if study.search is None
+            else figures.search_figures(result, out / "figures")
         )
         print(f"figures: {len(drawn)} in {out / 'figures'}")
     _write_report(result, f"Sweep: {Path(args.study).name}", [("Limits", "limits.md")])
     return _report(result)
+
+
+def _search_limits(result) -> str:
+    """A search study's limits table; also writes limits.csv beside it."""
+    from rover_sim.studies import outputs, search
+
+    spec = result.study.search
+    rows = search.limits(spec, result.found)
+    outputs.write_atomic(result.out / "limits.csv", search.limits_csv(rows))
+    return search.limits_markdown(spec, rows, result.study.grid_keys)
 
 
 def _topics(pairs: list[str]) -> dict[str, str]:

@@ -68,6 +68,7 @@ EXCLUDED = {
     "multiple of sim.timestep)",
     "sim.timestep": "a numerical setting, not a property of the world (the control period "
     "must stay a whole multiple of it)",
+    "sim.stop_when_stalled": "when a run may end is chosen, not uncertain",
     "camera.fps": "the frame rate the camera is set to",
     "sensors.ground_speed_fps": "the frame rate the sensor is set to",
 }

@@ -355,6 +355,23 @@ class SimConfig:
     settle_time: float = field(
         default=0.5, metadata={"min": 0.0, "max": 10.0, "doc": "wheels held still before t = 0, s"}
     )
+    # Short runs for searches (studies' [search]): a run that has shown its outcome ends.
+    stop_when_crossed: bool = field(
+        default=False,
+        metadata={
+            "doc": "end the run once both back wheels have cleared their side's obstacle "
+            "(success's crossing, SPEC section 5)"
+        },
+    )
+    stop_when_stalled: float = field(
+        default=0.0,
+        metadata={
+            "min": 0.0,
+            "max": 100.0,
+            "doc": "end the run once the chassis moved less than 5 mm while the command "
+            "asked for this travel, m (0: never)",
+        },
+    )
 
 
 @dataclass(frozen=True)

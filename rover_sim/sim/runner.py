@@ -247,6 +247,37 @@ class EstimateLog:
         }
 
 
+class RunStop:
+    """The ``[sim]`` stops that end a run once it has shown its outcome (searches run
+    many short runs): ``stop_when_crossed``, both back wheel centers more than r past
+    their side's obstacle, the crossing of :func:`metrics.traverse_side`; and
+    ``stop_when_stalled`` = L, the chassis moved less than STALL_DISTANCE over the last
+    L / speed seconds of control instants. Judged at each control instant, after its
+    command is issued: the run ends with that command's interval."""
+
+    STALL_DISTANCE = 0.005  # m
+
+    def __init__(self, scenario: Scenario, paths: SidePaths, r: float):
+        finish = tuple(t.x for t in scenario.side_terrains)
+        self.clear_x = np.array([end + r for _, end in metrics.side_extents(paths, finish)])
+        self.crossed = scenario.sim.stop_when_crossed
+        travel = scenario.sim.stop_when_stalled
+        self.window = round(travel / scenario.rover.speed / scenario.control_dt) if travel else 0
+        self.active = self.crossed or self.window > 0
+        self.chassis_x = np.zeros(scenario.n_control_steps)
+        self.stopped = False
+
+    def observe(self, k: int, readouts) -> None:
+        """Control instant ``k``'s truth (``Simulation.readouts``)."""
+        self.chassis_x[k] = x = readouts.chassis[0]
+        back = readouts.wheel_center[[2, 5], 0]
+        if self.crossed and (back >= self.clear_x).all():
+            self.stopped = True
+        m = self.window
+        if m and k >= m and x - self.chassis_x[k - m + 1] < self.STALL_DISTANCE:
+            self.stopped = True
+
+
 def with_seed(scenario: Scenario, seed: int | None) -> Scenario:
     return scenario if seed is None else dataclasses.replace(scenario, seed=seed)
 
@@ -304,6 +335,7 @@ class ClosedLoop:
         self.contacts = WheelContacts(sim.model, sim.wheel_body)
         self._mu_required = np.full(n, np.nan)  # per interval, at its last physics step
         self.k = 0
+        self.stop = RunStop(scenario, self.paths, sim.geometry.wheel_radius)
         self._sensordata: np.ndarray | None = None
         self._meas: Measurement | None = None
 
@@ -322,7 +354,8 @@ class ClosedLoop:
 
     @property
     def done(self) -> bool:
-        return self.k >= self.n
+        """The run's steps are taken, or a ``[sim]`` stop ended it (:class:`RunStop`)."""
+        return self.k >= self.n or self.stop.stopped
 
     def observe(self) -> tuple[Measurement, Estimate | None]:
         """The measurement record of this control instant and the estimate made from it."""
@@ -345,6 +378,8 @@ class ClosedLoop:
         scale = 1.0 if self.mode == "rate" else self.scenario.rover.drive.wheel_kp
         cmd = self.heading.correct(cmd, scale)
         self.log.record(self.k, self._sensordata, self._meas, cmd)
+        if self.stop.active:
+            self.stop.observe(self.k, self.sim.readouts(self._sensordata))
         self.sim.act(cmd, self.scenario.substeps)
         self.log.record_interval(self.k, self.sim.interval)
         self._mu_required[self.k] = self.contacts.required_friction(self.sim.data)

@@ -87,7 +87,9 @@ class ProcessPool:
 
     def results(self, jobs: Iterable) -> Iterator[tuple[object, object]]:
         queue = deque(jobs)
-        self._pool = [_Worker(self._ctx, self.fn) for _ in range(min(self.workers, len(queue)))]
+        # Workers stay for the next call (a search runs round after round).
+        while len(self._pool) < min(self.workers, len(queue)):
+            self._pool.append(_Worker(self._ctx, self.fn))
         busy: dict[_Worker, object] = {}
         while queue or busy:
             for worker in self._pool:

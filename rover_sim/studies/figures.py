@@ -499,3 +499,84 @@ def _limit_curves(curves, key: str, values: Sequence, title: str, path: Path) ->
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def single_wheel_bound(h_over_r: np.ndarray) -> np.ndarray:
+    """The friction a lone driven wheel needs to climb an edge of height h < r (NaN for
+    h >= r): touching only the edge, with no push from the rest of the rover, its contact
+    force must be vertical, so the friction angle must reach the angle of the edge normal
+    from the vertical: mu >= tan(acos((r - h) / r)) = sqrt(2 r h - h^2) / (r - h)."""
+    q = np.asarray(h_over_r, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(q < 1.0, np.sqrt(2 * q - q * q) / (1.0 - q), np.nan)
+
+
+def search_figures(result: StudyResult, dest: Path) -> list[Path]:
+    """A search study's limits against each numeric grid key, per scenario: a line per
+    controller and combination of the other keys' values; bars down to the lowest value
+    that succeeded where it lies under the limit (success not monotone there); open
+    triangles at the ceiling where no limit was found. A friction searched against
+    ``terrain.height`` is drawn against h/r (r the rover model's wheel radius) beside the
+    lone wheel's bound (:func:`single_wheel_bound`). Into
+    ``dest/<scenario>/limit_<key>.png``."""
+    from rover_sim.scene.geometry import rover_geometry
+    from rover_sim.studies import search
+
+    study, spec = result.study, result.study.search
+    rows = search.limits(spec, result.found)
+    written = []
+    for key, values in study.grid:
+        if not _numeric(values):
+            continue
+        step_height = key == "terrain.height" and spec.key == "ground.friction"
+        scale = rover_geometry().wheel_radius if step_height else 1.0
+        for name in dict.fromkeys(row["scenario"] for row in rows):
+            fig, ax = plt.subplots(figsize=(7.0, 4.6))
+            if step_height:
+                q = np.linspace(0.3, 0.97, 200)
+                ax.plot(
+                    q,
+                    single_wheel_bound(q),
+                    "k-.",
+                    lw=1,
+                    label=r"lone wheel, $\sqrt{2rh-h^2}/(r-h)$",
+                )
+            curves: dict[str, list[dict]] = {}
+            for row in rows:
+                if row["scenario"] == name:
+                    rest = [f"{kk}={row[kk]}" for kk, _ in study.grid if kk != key]
+                    curves.setdefault(", ".join([*rest, row["controller"]]), []).append(row)
+            styles = itertools.cycle(["o-", "s--", "^:", "D-.", "v-", "P--"])
+            for label, group in curves.items():
+                group.sort(key=lambda r: r[key])
+                x = np.array([r[key] for r in group], float) / scale
+                y = np.array([np.nan if r["limit"] is None else r["limit"] for r in group])
+                (line,) = ax.plot(x, y, next(styles), ms=4, label=label)
+                low = np.array(
+                    [np.nan if r["lowest_success"] is None else r["lowest_success"] for r in group]
+                )
+                band = np.isfinite(y) & (low < y)
+                ax.vlines(x[band], low[band], y[band], color=line.get_color(), lw=3, alpha=0.3)
+                none = np.array([r["runs"] is not None and r["limit"] is None for r in group])
+                ax.plot(
+                    x[none],
+                    np.full(none.sum(), spec.ceiling),
+                    "^",
+                    color=line.get_color(),
+                    mfc="none",
+                )
+            ax.axhline(spec.high, color="0.6", lw=0.8)
+            ax.set_ylim(0, spec.ceiling + 0.05 * (spec.ceiling - spec.low))
+            ax.set_xlabel("step height / wheel radius  h/r" if step_height else key_heading(key))
+            ax.set_ylabel(f"smallest {spec.key} that succeeds")
+            ax.set_title(
+                f"{name}: bisected to {spec.resolution:g}; grey line: the bracket's first "
+                f"upper end ({spec.high:g}); bars: a lower value also succeeded; open "
+                f"triangles: none up to {spec.ceiling:g}",
+                fontsize=8,
+            )
+            ax.legend(fontsize=7, loc="upper center", ncol=2)
+            ax.grid(alpha=0.3)
+            path = dest / outputs.slug(name) / f"limit_{outputs.slug(key)}.png"
+            written.append(plots.save(fig, path, dpi=120))
+    return written

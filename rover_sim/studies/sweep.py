@@ -37,7 +37,8 @@ from typing import Any
 from rover_sim.scene import model_checks, scenario, scenario_file, terrain, toml_file
 from rover_sim.sim import provenance
 from rover_sim.sim.progress import bar as progress_bar
-from rover_sim.studies import executors, interrupts, outputs
+from rover_sim.studies import executors, interrupts, outputs, search
+from rover_sim.studies.search import Found, Pending, Search, decide
 
 # StudyError lives with the store, which raises it too; the rest import it from here.
 from rover_sim.studies.store import FILE as STORE_FILE
@@ -65,6 +66,7 @@ class Study:
     video: bool = False
     overrides: tuple[str, ...] = ()
     source: str = "<study>"
+    search: Search | None = None  # [search]: one key bisected per line (studies.search)
 
     @property
     def grid_keys(self) -> tuple[str, ...]:
@@ -136,6 +138,12 @@ def check_study(study: Study) -> Study:
         if len(set(values)) < len(values):
             fail(f"grid.{key}", "distinct values", values)
         grid.append((key, tuple(values)))
+    if study.search is not None:
+        key = study.search.key
+        if key in NOT_GRID:
+            raise StudyError(f"{where}: search.key: vary {key} with {NOT_GRID[key]} = [...]")
+        if key in named:
+            raise StudyError(f"{where}: search.key: {key} is a grid key too")
     # Counted from the lengths, so a huge grid is refused before any plan is built.
     count = math.prod(len(values) for _, values in grid)
     count *= len(study.scenarios) * len(controllers)
@@ -145,7 +153,7 @@ def check_study(study: Study) -> Study:
     return dataclasses.replace(study, controllers=controllers, seeds=seeds, grid=tuple(grid))
 
 
-STUDY_KEYS = ("scenarios", "controllers", "seeds", "keep", "video", "grid")
+STUDY_KEYS = ("scenarios", "controllers", "seeds", "keep", "video", "grid", "search")
 
 
 def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
@@ -180,6 +188,7 @@ def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
             video=raw.get("video", False),
             overrides=tuple(overrides),
             source=str(path),
+            search=search.from_table(raw["search"], str(path)) if "search" in raw else None,
         )
     )
 
@@ -252,9 +261,24 @@ def with_seed(resolved: str, seed: int) -> str:
 def plan(study: Study) -> list[Job]:
     """Every run of the study, resolved and checked: a bad scenario, grid key or value, or
     two scenarios sharing a name (their rows and folders would mix) fail here, as one
-    line, before anything runs."""
-    from rover_sim.sim.controllers import check_controller
+    line, before anything runs. A search study has no fixed runs: see :func:`plan_lines`."""
+    if study.search is not None:
+        raise ValueError("a search study's runs are planned line by line (plan_lines)")
+    seen: dict[str, str] = {}
+    return [job for line in _lines(study) for job in line_jobs(study, line, seen)]
 
+
+@dataclass(frozen=True)
+class Line:
+    """One (scenario file, grid point, controller) of a study: a search runs one per line."""
+
+    path: Path
+    scenario: str  # its name
+    point: tuple[tuple[str, Any], ...]
+    controller: str
+
+
+def _lines(study: Study) -> Iterator[Line]:
     files = {}
     for name in study.scenarios:
         path = scenario_file.resolve_path(name).resolve()
@@ -269,67 +293,79 @@ def plan(study: Study) -> list[Job]:
     keys = study.grid_keys
     # check_study counted the runs; the points are made one at a time, never as a list.
     points = itertools.product(*(values for _, values in study.grid))
-    jobs, seen = [], {}
-    for path, values in itertools.product(files.values(), points):
+    for (name, path), values in itertools.product(files.items(), points):
         point = tuple(zip(keys, values, strict=True))
-        grid_overrides = [f"{k}={_literal(v)}" for k, v in point]
         for controller in study.controllers:
-            where = f"{study.source}: {path.name} [{','.join(grid_overrides)}]" if point else None
+            yield Line(path, name, point, controller)
+
+
+def plan_lines(study: Study) -> list[Line]:
+    """A search study's lines, each checked at its search's lowest and highest values
+    (the whole first seed, as :func:`plan` checks a run), so a bad key or a value out of
+    the key's range fails before anything runs."""
+    lines, seen = list(_lines(study)), {}
+    for line in lines:
+        for value in (study.search.low, study.search.ceiling):
+            line_jobs(study, line, seen, value)
+    return lines
+
+
+def line_jobs(
+    study: Study, line: Line, seen: dict[str, str], value: float | None = None
+) -> list[Job]:
+    """The runs of one line, a run per seed; ``value``: the search key's value, which
+    joins the grid point. ``seen`` (run_id -> label) catches a grid that repeats a run."""
+    from rover_sim.sim.controllers import check_controller
+
+    path, controller = line.path, line.controller
+    point = line.point + (() if value is None else ((study.search.key, value),))
+    grid_overrides = [f"{k}={_literal(v)}" for k, v in point]
+    where = f"{study.source}: {path.name} [{','.join(grid_overrides)}]" if point else None
+    try:
+        base = scenario_file.load(
+            path, [*study.overrides, *grid_overrides, f"controller.type={controller}"]
+        )
+        check_controller(base)
+    except scenario.ScenarioError as err:
+        raise StudyError(f"{where}: {err}" if where else str(err)) from None
+    if isinstance(study.seeds, int) and base.seed + study.seeds - 1 > SEEDS["max"]:
+        raise StudyError(
+            f"{study.source}: seeds: {study.seeds} seeds from the scenario's seed "
+            f"{base.seed} go past the largest seed, {SEEDS['max']}"
+        )
+    seeds = (
+        range(base.seed, base.seed + study.seeds) if isinstance(study.seeds, int) else study.seeds
+    )
+    jobs, first = [], None
+    for i, seed in enumerate(seeds):
+        if first is None:
+            # The first seed is checked whole here (its start, its draws), so a bad
+            # scenario fails before anything runs; every other seed differs from it only
+            # in the seed, and its draws are checked by its worker (execute): planning
+            # stays a few microseconds a run.
+            scn = dataclasses.replace(base, seed=seed)
             try:
-                base = scenario_file.load(
-                    path, [*study.overrides, *grid_overrides, f"controller.type={controller}"]
-                )
-                check_controller(base)
+                model_checks.check_start(scn, str(path))
+                scenario_file.sample(scn)
             except scenario.ScenarioError as err:
                 raise StudyError(f"{where}: {err}" if where else str(err)) from None
-            if isinstance(study.seeds, int) and base.seed + study.seeds - 1 > SEEDS["max"]:
-                raise StudyError(
-                    f"{study.source}: seeds: {study.seeds} seeds from the scenario's seed "
-                    f"{base.seed} go past the largest seed, {SEEDS['max']}"
-                )
-            seeds = (
-                range(base.seed, base.seed + study.seeds)
-                if isinstance(study.seeds, int)
-                else study.seeds
+            first, resolved = seed, scenario_file.dumps(scn)
+        else:
+            resolved = with_seed(resolved, seed)
+        rid = run_id(resolved)
+        job = Job(
+            rid, base.name, controller, seed, point, resolved, None, study.video, base.duration
+        )
+        if rid in seen:
+            raise StudyError(
+                f"{study.source}: {job.label} [{controller}, seed {seed}] is the same "
+                f"run as {seen[rid]}; the grid or the seeds repeat a run"
             )
-            first = None
-            for i, seed in enumerate(seeds):
-                if first is None:
-                    # The first seed is checked whole here (its start, its draws), so a bad
-                    # scenario fails before anything runs; every other seed differs from it
-                    # only in the seed, and its draws are checked by its worker (execute):
-                    # planning stays a few microseconds a run.
-                    scn = dataclasses.replace(base, seed=seed)
-                    try:
-                        model_checks.check_start(scn, str(path))
-                        scenario_file.sample(scn)
-                    except scenario.ScenarioError as err:
-                        raise StudyError(f"{where}: {err}" if where else str(err)) from None
-                    first, resolved = seed, scenario_file.dumps(scn)
-                else:
-                    resolved = with_seed(resolved, seed)
-                rid = run_id(resolved)
-                job = Job(
-                    rid,
-                    base.name,
-                    controller,
-                    seed,
-                    point,
-                    resolved,
-                    None,
-                    study.video,
-                    base.duration,
-                )
-                if rid in seen:
-                    raise StudyError(
-                        f"{study.source}: {job.label} [{controller}, seed {seed}] is the same "
-                        f"run as {seen[rid]}; the grid or the seeds repeat a run"
-                    )
-                seen[rid] = f"{job.label} [{controller}, seed {seed}]"
-                if study.keep == "all" or (study.keep == "first_seed" and i == 0):
-                    folder = f"runs/{job.group_folder}/{controller}_seed{seed}"
-                    job = dataclasses.replace(job, folder=folder)
-                jobs.append(job)
+        seen[rid] = f"{job.label} [{controller}, seed {seed}]"
+        if study.keep == "all" or (study.keep == "first_seed" and i == 0):
+            folder = f"runs/{job.group_folder}/{controller}_seed{seed}"
+            job = dataclasses.replace(job, folder=folder)
+        jobs.append(job)
     return jobs
 
 
@@ -384,6 +420,8 @@ class StudyResult:
     failed: int = 0
     skipped: int = 0
     crashed: list[tuple[Job, str]] = field(default_factory=list)
+    # A search study's lines and their results (None: a run of it crashed, no result).
+    found: list[tuple[Line, Found | None]] = field(default_factory=list)
 
     def outcomes(self) -> Iterator[tuple[Job, dict]]:
         """Per job with a row, in plan order: the job and its summary, or the error of a
@@ -479,7 +517,7 @@ def run_study(
     the workers are ended and :class:`interrupts.Interrupted` is raised with ``kept``,
     a line saying what was kept.
     """
-    planned = plan(study)
+    planned = plan(study) if study.search is None else plan_lines(study)
     out = check_dir(out)
     try:
         executor = (
@@ -502,9 +540,8 @@ def run_study(
                 outputs.remove_stale_stages(out)
                 store = Store(out / STORE_FILE)
                 try:
-                    result = _run(
-                        study, planned, out, store, executor, force, progress, run_timeout
-                    )
+                    run = _run if study.search is None else _run_search
+                    result = run(study, planned, out, store, executor, force, progress, run_timeout)
                 finally:
                     store.close()
         interrupts.check()  # a signal whose exception some code swallowed
@@ -595,3 +632,56 @@ def _record(out: Path, store: Store, job: Job, reply, result: StudyResult) -> No
     store.add(row, reply.summary)
     result.ran += 1
     result.failed += reply.status != "ok"
+
+
+def _run_search(study, lines, out, store, executor, force, progress, run_timeout) -> StudyResult:
+    """A search study in rounds: each round asks every open line's protocol
+    (:func:`search.decide`) what to run next, answers from the store's rows what it can,
+    and runs the rest of every line together, so the workers stay busy across lines. A
+    line whose run crashed (no row) is closed without a result."""
+    version = provenance.provenance()["code_hash"]
+    spec = study.search
+    rows = {rid: row for rid, row in store.rows().items() if row["code_version"] == version}
+    seen: dict[str, str] = {}
+    known: list[dict[int, bool]] = [{} for _ in lines]
+    by_value: dict[tuple[int, int], list[Job]] = {}  # (line, grid index) -> its runs
+    line_of: dict[str, int] = {}  # run_id -> line
+    found: list[Found | None] = [None] * len(lines)
+    total = StudyResult(study, out, [])
+    open_lines = list(range(len(lines)))
+    while open_lines:
+        todo, waiting = [], []
+        for i in open_lines:
+            while isinstance(step := decide(spec, known[i]), Pending):
+                for k in step.values:
+                    if (i, k) not in by_value:
+                        by_value[i, k] = line_jobs(study, lines[i], seen, spec.value(k))
+                        total.jobs += by_value[i, k]
+                        line_of |= {j.run_id: i for j in by_value[i, k]}
+                missing = [j for k in step.values for j in by_value[i, k] if j.run_id not in rows]
+                if missing:
+                    todo += missing
+                    waiting.append(i)
+                    break
+                for k in step.values:
+                    known[i][k] = all(_succeeded(rows[j.run_id], spec) for j in by_value[i, k])
+            else:
+                found[i] = step
+        if not todo:
+            break
+        ran = _run(study, todo, out, store, executor, force, progress, run_timeout)
+        rows |= ran.rows
+        total.ran += ran.ran
+        total.failed += ran.failed
+        total.crashed += ran.crashed
+        broken = {line_of[j.run_id] for j, _ in ran.crashed}
+        open_lines = [i for i in waiting if i not in broken]
+    total.rows = {j.run_id: rows[j.run_id] for j in total.jobs if j.run_id in rows}
+    total.skipped = len(total.jobs) - total.ran - len(total.crashed)
+    total.found = list(zip(lines, found, strict=True))
+    return total
+
+
+def _succeeded(row: dict, spec: Search) -> bool:
+    """A stored run's outcome for the search: a failed run does not succeed."""
+    return row["summary"] is not None and bool(row["summary"].get(spec.criterion))
