@@ -25,9 +25,9 @@ The results files, and what writes each:
 - ``docs/results/controllers_tutorial.json``: the ``summaries.json`` of the compare in
   docs/CONTROLLERS.md (``rover-sim compare step_carpet --controllers fixed,smac,climb:make
   --seeds 20 --out DIR``, run beside the tutorial's climb.py), copied;
-- ``docs/results/mu_min.md`` and ``mu_min_sweep.md``: ``scripts/mu_min_study.py margin``
-  and ``sweep``, and ``docs/results/mu_min_variants.md``: ``scripts/linkage_variants.py``,
-  each taken verbatim;
+- ``docs/results/mu_min.csv`` and ``mu_min_controllers.csv``: the limits.csv of
+  ``rover-sim sweep studies/mu_min.toml`` and ``studies/mu_min_controllers.toml``, copied;
+  ``docs/results/mu_min_variants.md``: ``scripts/linkage_variants.py``, verbatim;
 - ``docs/results/throughput.md``, ``study_speed.md`` and ``numerics.md``:
   ``bench/bench_throughput.py``, ``bench_study.py`` and ``bench_numerics.py`` with
   ``--write``, verbatim;
@@ -271,19 +271,125 @@ def _verbatim(root: Path, name: str, writer: str) -> str:
     return path.read_text().strip("\n") + "\n"
 
 
+MU_MIN_SEARCH = "`rover-sim sweep studies/mu_min.toml --out DIR`, whose limits.csv it is"
+MU_MIN_CONTROLLERS = (
+    "`rover-sim sweep studies/mu_min_controllers.toml --out DIR`, whose limits.csv it is"
+)
+
+
+def _limits(root: Path, name: str) -> list[dict] | None:
+    """A search study's limits.csv, committed as docs/results/NAME.csv: numbers as floats,
+    empty cells as None, h/r from the step height and the model's wheel radius."""
+    from rover_sim.scene.geometry import rover_geometry
+
+    path = root / RESULTS / f"{name}.csv"
+    if not path.is_file():
+        return None
+    r = rover_geometry().wheel_radius
+    rows = []
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            for key in ("terrain.height", "limit", "failed_below", "lowest_success", "runs"):
+                row[key] = float(row[key]) if row[key] else None
+            row["h_over_r"] = round(row["terrain.height"] / r, 2)
+            rows.append(row)
+    return rows
+
+
+def _mu(row: dict) -> str:
+    """A limit's cell: µ_min, or that no friction up to the search's ceiling climbed."""
+    if row["runs"] is None:
+        return "– (a run crashed)"
+    return "not climbed" if row["limit"] is None else f"{row['limit']:.2f}"
+
+
 def mu_min(root: Path) -> str:
-    """The minimum-friction study's table at the paper's step, with the margins."""
-    return _verbatim(root, "mu_min", "`scripts/mu_min_study.py margin`")
+    """The minimum-friction search at the paper's 8 cm step, with the climbing margins
+    against the carpet preset."""
+    from rover_sim.scene.materials import MATERIALS
+
+    rows = _limits(root, "mu_min")
+    if rows is None:
+        return _missing(RESULTS / "mu_min.csv", MU_MIN_SEARCH)
+    carpet = MATERIALS["carpet"].friction
+    lines = [
+        f"µ_min to climb the paper's 8 cm step (h/r = 1.23), bisected to 0.01 and checked "
+        f"above (`studies/mu_min.toml`, every tested µ in docs/results/mu_min.csv); margin = "
+        f"µ_carpet / µ_min with the carpet preset µ_carpet = {carpet:.2f}; bracket: the "
+        "failed µ under µ_min and µ_min:",
+        "",
+        "| suspension | controller | µ_min | µ_carpet / µ_min | bracket | lowest µ that climbed "
+        "| runs |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        if row["terrain.height"] != 0.08:
+            continue
+        climbed = row["limit"] is not None
+        margin = f"{carpet / row['limit']:.2f}" if climbed else "0"
+        below = "–" if row["failed_below"] is None else f"{row['failed_below']:.2f}"
+        bracket = f"({below}, {row['limit']:.2f}]" if climbed else "–"
+        low = "–" if row["lowest_success"] is None else f"{row['lowest_success']:.2f}"
+        runs = "–" if row["runs"] is None else f"{row['runs']:.0f}"
+        lines.append(
+            f"| {row['rover.suspension']} | {row['controller']} | {_mu(row)} | {margin} | "
+            f"{bracket} | {low} | {runs} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _mu_min_grid(rows: list[dict], columns: list[tuple[str, str]], title: str) -> str:
+    """µ_min per h/r (rows) and (suspension, controller) (columns)."""
+    by = {(r["rover.suspension"], r["controller"], r["h_over_r"]): r for r in rows}
+    lines = [
+        title,
+        "",
+        "| h/r | " + " | ".join(f"{s}, {c}" for s, c in columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
+    for q in sorted({r["h_over_r"] for r in rows}):
+        cells = [_mu(by[s, c, q]) if (s, c, q) in by else "–" for s, c in columns]
+        lines.append(f"| {q:.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _pairs(rows: list[dict]) -> list[tuple[str, str]]:
+    """(suspension, controller) in the study's order."""
+    return list(dict.fromkeys((r["rover.suspension"], r["controller"]) for r in rows))
+
+
+def mu_min_sweep(root: Path) -> str:
+    """The minimum friction against step height, fixed speed and SMAC."""
+    rows = _limits(root, "mu_min")
+    if rows is None:
+        return _missing(RESULTS / "mu_min.csv", MU_MIN_SEARCH)
+    title = (
+        "µ_min against step height, bisected to 0.01 (`studies/mu_min.toml`, every tested µ "
+        "in docs/results/mu_min.csv; not climbed: no µ up to 3):"
+    )
+    return _mu_min_grid(rows, _pairs(rows), title)
+
+
+def mu_min_controllers(root: Path) -> str:
+    """The minimum friction of every shipped controller at h/r = 1.0, 1.23 and 2.0."""
+    rows = _limits(root, "mu_min_controllers")
+    if rows is None:
+        return _missing(RESULTS / "mu_min_controllers.csv", MU_MIN_CONTROLLERS)
+    title = (
+        "µ_min of every controller on each suspension, bisected to 0.01 with "
+        "studies/mu_min.toml's protocol (`studies/mu_min_controllers.toml`, every tested µ in "
+        "docs/results/mu_min_controllers.csv; not climbed: no µ up to 3):"
+    )
+    out = []
+    for suspension in dict.fromkeys(r["rover.suspension"] for r in rows):
+        mine = [r for r in rows if r["rover.suspension"] == suspension]
+        out.append(_mu_min_grid(mine, _pairs(mine), f"{title.rstrip(':')}, {suspension}:"))
+    return "\n".join(out)
 
 
 def mu_min_variants(root: Path) -> str:
     """The same bisection for the fixed parallelogram rover under other model choices."""
     return _verbatim(root, "mu_min_variants", "`scripts/linkage_variants.py`")
-
-
-def mu_min_sweep(root: Path) -> str:
-    """The minimum friction against step height."""
-    return _verbatim(root, "mu_min_sweep", "`scripts/mu_min_study.py sweep`")
 
 
 def throughput(root: Path) -> str:
@@ -317,6 +423,7 @@ GENERATORS: dict[str, Callable[[Path], str]] = {
     "mu_min": mu_min,
     "mu_min_variants": mu_min_variants,
     "mu_min_sweep": mu_min_sweep,
+    "mu_min_controllers": mu_min_controllers,
     "throughput": throughput,
     "study_speed": study_speed,
     "numerics": numerics,

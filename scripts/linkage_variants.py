@@ -5,9 +5,10 @@ distribution and climbing").
     python scripts/linkage_variants.py [--variants base,com_x0.0] [--out docs/results]
 
 Each variant changes the shipped model (its MJCF in memory) or the run's scenario (ground
-contact, speed, chassis center of mass) and gets scripts/mu_min_study.py's bisection and
-checks (0.01 grid) with the fixed controller at the step of the shipped step_carpet
-scenario.
+contact, speed, chassis center of mass) and gets studies/mu_min.toml's search (its
+bisection and checks on a 0.01 grid, rover_sim.studies.search, and its short runs,
+studies/mu_min_step.toml) with the fixed controller at the paper's 8 cm step. The runs go
+one at a time in this process: the MJCF edits live in it.
 Variants, changes joined by "+" (e.g. motors_on_carriers+speed0.01):
 
 - base: the shipped model;
@@ -35,9 +36,17 @@ import json
 import re
 from pathlib import Path
 
-import mu_min_study
-
 from rover_sim.scene import arena, scenario_file
+from rover_sim.scene.materials import MATERIALS
+from rover_sim.sim.runner import run
+from rover_sim.sim.simulation import SimulationError
+from rover_sim.studies import search, sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+STEP = ROOT / "studies" / "mu_min_step.toml"
+SEARCH = sweep.load_study(ROOT / "studies" / "mu_min.toml").search
+TRAVEL = 1.8  # m of commanded travel a run may take (mu_min_step.toml's 60 s at 0.03 m/s)
+CARPET_MU = MATERIALS["carpet"].friction
 
 _load_rover = arena.load_rover
 VARIANTS = (
@@ -122,17 +131,26 @@ def _edit(rover, kind: str, value: float | None) -> None:
         rover.find("default", "wheel").geom.size[1] = value / 2
 
 
-def _extra(changes: list[tuple[str, float | None]]) -> dict:
-    """The scenario keys that the variant's changes set."""
-    extra: dict = {"ground": {}, "rover": {}}
+def _overrides(changes: list[tuple[str, float | None]]) -> list[str]:
+    """The scenario keys that the variant's changes set, as --set overrides; a slower
+    rover gets the same commanded travel (the duration scales with it)."""
+    sets = []
     for kind, value in changes:
         if kind in GROUND_KEYS:
-            extra["ground"][kind] = value
+            sets.append(f"ground.{kind}={value!r}")
         elif kind == "speed":
-            extra["rover"]["speed"] = value
+            sets += [f"rover.speed={value!r}", f"duration={TRAVEL / value!r}"]
         elif kind == "com_x":
-            extra["rover"]["chassis_com_x"] = value
-    return extra
+            sets.append(f"rover.chassis_com_x={value!r}")
+    return sets
+
+
+def _climbs(sets: list[str]) -> bool:
+    """One run: does the rover climb? An unstable simulation counts as no."""
+    try:
+        return bool(run(scenario_file.load(STEP, sets)).summary["success"])
+    except SimulationError:
+        return False
 
 
 def mu_min(variant: str) -> dict:
@@ -145,35 +163,53 @@ def mu_min(variant: str) -> dict:
         return rover
 
     arena.load_rover = load_rover
-    height = scenario_file.load(mu_min_study.PAPER).terrain.height
-    job = ("parallel", "fixed", height, None, 0.01)
-    row = mu_min_study.with_margin(mu_min_study.mu_min(job, _extra(changes)))
+    sets = _overrides(changes)
+    found = search.run_line(SEARCH, lambda mu: _climbs([*sets, f"ground.friction={mu!r}"]))
     text = "; ".join(DESCRIPTION[kind].format(value) for kind, value in changes)
-    return {"variant": variant, "description": text, **row}
+    tested = found.tested
+    mu = None if found.limit is None else SEARCH.value(found.limit)
+    low = found.lowest_success
+    return {
+        "variant": variant,
+        "description": text,
+        "mu_min": mu,
+        "margin": 0.0 if mu is None else round(CARPET_MU / mu, 4),
+        "mu_lowest_success": None if mu is None or low is None else SEARCH.value(low),
+        "runs": len(tested),
+        "climbed": [SEARCH.value(k) for k in sorted(tested) if tested[k]],
+        "failed": [SEARCH.value(k) for k in sorted(tested) if not tested[k]],
+    }
+
+
+def _cells(row: dict) -> str:
+    """The table cells µ_min | margin | lowest µ that climbed."""
+    if row["mu_min"] is None:
+        return f"> {SEARCH.ceiling:g} (not climbed) | 0 | –"
+    return " | ".join(f"{row[k]:.2f}" for k in ("mu_min", "margin", "mu_lowest_success"))
 
 
 def table(rows: list[dict]) -> str:
     lines = [
         "Fixed controller, parallelogram rover, the paper's 8 cm carpet step: µ_min bisected "
-        "to 0.01 as in docs/results/mu_min.json, each row's changes against the shipped model "
+        "to 0.01 as in studies/mu_min.toml, each row's changes against the shipped model "
         "(`python scripts/linkage_variants.py`):",
         "",
         "| variant | µ_min | µ_carpet / µ_min | lowest µ that climbed |",
         "|---|---|---|---|",
     ]
     for row in rows:
-        lines.append(f"| {row['description']} | {mu_min_study.cells(row)} |")
+        lines.append(f"| {row['description']} | {_cells(row)} |")
     return "\n".join(lines) + "\n"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", default=",".join(VARIANTS))
-    ap.add_argument("--out", type=Path, default=mu_min_study.ROOT / "docs" / "results")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results")
     args = ap.parse_args()
     path = args.out / "mu_min_variants.json"
     rows = {r["variant"]: r for r in json.loads(path.read_text())} if path.exists() else {}
-    for variant in args.variants.split(","):  # one at a time, like mu_min_study margin
+    for variant in args.variants.split(","):
         rows[variant] = row = mu_min(variant)
         print(f"{variant:18s} mu_min={row['mu_min']} margin={row['margin']}", flush=True)
     order = [v for v in VARIANTS if v in rows] + sorted(set(rows) - set(VARIANTS))

@@ -38,12 +38,12 @@ def test_the_docs_use_every_generator():
 
 
 def test_a_hand_edited_block_is_stale_and_regenerated(tmp_path):
-    block = "<!-- generated: mu_min -->\n{}<!-- /generated -->\n"
+    block = "<!-- generated: mu_min_variants -->\n{}<!-- /generated -->\n"
     (tmp_path / "docs" / "results").mkdir(parents=True)
-    (tmp_path / "docs" / "results" / "mu_min.md").write_text("| h/r | mu |\n|---|---|\n")
+    (tmp_path / "docs" / "results" / "mu_min_variants.md").write_text("| h/r | mu |\n|---|---|\n")
     text = "intro\n" + block.format("| h/r | mu |\n|---|---|\n| 1 | 0.5 |\n") + "outro\n"
     filled, stale = generate_docs.fill(text, tmp_path, "doc.md")
-    assert stale == ["mu_min"]
+    assert stale == ["mu_min_variants"]
     assert filled == "intro\n" + block.format("| h/r | mu |\n|---|---|\n") + "outro\n"
     assert generate_docs.fill(filled, tmp_path, "doc.md") == (filled, [])
 
@@ -52,7 +52,7 @@ def test_a_missing_results_file_says_what_writes_it(tmp_path):
     filled, _ = generate_docs.fill(
         "<!-- generated: mu_min -->\n<!-- /generated -->\n", tmp_path, "doc.md"
     )
-    assert "Not generated yet" in filled and "scripts/mu_min_study.py" in filled
+    assert "Not generated yet" in filled and "studies/mu_min.toml" in filled
 
 
 @pytest.mark.parametrize(

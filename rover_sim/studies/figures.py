@@ -544,7 +544,7 @@ def search_figures(result: StudyResult, dest: Path) -> list[Path]:
             curves: dict[str, list[dict]] = {}
             for row in rows:
                 if row["scenario"] == name:
-                    rest = [f"{kk}={row[kk]}" for kk, _ in study.grid if kk != key]
+                    rest = [str(row[kk]) for kk, _ in study.grid if kk != key]
                     curves.setdefault(", ".join([*rest, row["controller"]]), []).append(row)
             styles = itertools.cycle(["o-", "s--", "^:", "D-.", "v-", "P--"])
             for label, group in curves.items():
