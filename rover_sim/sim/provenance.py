@@ -64,6 +64,7 @@ NOT_RESULTS = frozenset(
         "rover_sim/studies/golden.py",
         "rover_sim/studies/interrupts.py",
         "rover_sim/studies/report.py",
+        "rover_sim/studies/search.py",
         "rover_sim/studies/store.py",
         "rover_sim/studies/sweep.py",
     }
