@@ -600,7 +600,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the runs of STUDY.toml that have no row in DIR/results.sqlite yet "
         "(SPEC section 9), then write the tables; rerunning the same command resumes.",
     )
-    p.add_argument("study", help="study file (TOML): scenarios, controllers, seeds, [grid]")
+    p.add_argument(
+        "study", help="study file (TOML): scenarios, controllers, seeds, [grid], [search]"
+    )
     p.add_argument("--out", required=True, help="sweep directory (results.sqlite, runs/, ...)")
     _add_execution(p)
     _add_set(p, "override a value in every run (repeatable)")

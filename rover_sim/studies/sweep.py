@@ -10,12 +10,19 @@ A study file (TOML)::
     video = false                                 # kept runs also render and track video
     [grid]                                        # dotted scenario keys -> values
     "terrain.height" = [0.04, 0.06, 0.08]
+    [search]                                      # optional: one key bisected per line
+    key = "ground.friction"                       #   (rover_sim.studies.search)
+    low = 0.05
+    high = 1.1
+    resolution = 0.01
 
 ``seeds = N`` means the scenario's own seed and the N - 1 after it, as in ``compare``.
 :func:`plan` resolves and checks every run before anything is written; :func:`run_study`
 runs the runs that have no row in ``DIR/results.sqlite`` and writes each row (and the
 kept run folder) as its run ends, so an interrupted or killed sweep, run again, ends
-with exactly the rows of an uninterrupted one. ``compare`` is a study without a grid.
+with exactly the rows of an uninterrupted one. ``compare`` is a study without a grid. A
+study with ``[search]`` has no fixed runs: :func:`plan_lines` checks its lines and
+:func:`run_study` runs each line's search in rounds, a row per tested value.
 """
 
 from __future__ import annotations
@@ -669,7 +676,14 @@ def _run_search(study, lines, out, store, executor, force, progress, run_timeout
                 found[i] = step
         if not todo:
             break
-        ran = _run(study, todo, out, store, executor, force, progress, run_timeout)
+        try:
+            ran = _run(study, todo, out, store, executor, force, progress, run_timeout)
+        except interrupts.Interrupted as err:
+            err.kept = (
+                f"kept every finished run ({len(store.versions())} rows in {out / STORE_FILE}); "
+                "run the same command again to go on with the search"
+            )
+            raise
         rows |= ran.rows
         total.ran += ran.ran
         total.failed += ran.failed
