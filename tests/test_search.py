@@ -138,7 +138,8 @@ def test_short_real_search_stores_each_value_and_resumes(tmp_path):
     assert first.ran == len(found.tested) == len(first.rows)
     values = {j.point[-1][1] for j in first.jobs}
     assert values == {study.search.value(k) for k in found.tested}
-    for job in first.jobs:  # short runs: each ended once it climbed or stalled
+    assert set(found.tested.values()) == {True, False}
+    for job in first.jobs:  # short runs (of 60 s): each ended once it climbed or stalled
         summary = first.rows[job.run_id]["summary"]
         assert summary["success"] == found.tested[study.search.index(job.point[-1][1])]
         assert summary["sim_time_s"] < 40.0
