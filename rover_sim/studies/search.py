@@ -43,6 +43,9 @@ MAX_STEPS = 1_000_000  # grid values between low and ceiling
 
 @dataclass(frozen=True)
 class Search:
+    """A checked ``[search]`` table; ``low``, ``high`` and ``ceiling`` count as their
+    nearest grid values (multiples of ``resolution``)."""
+
     key: str
     low: float
     high: float
@@ -88,15 +91,20 @@ def from_table(table: Any, where: str) -> Search:
         if not math.isfinite(value):
             fail(name, "a finite number", value)
         numbers[name] = float(value)
-    if numbers["resolution"] <= 0 or numbers["raise_by"] <= 0:
-        fail("resolution" if numbers["resolution"] <= 0 else "raise_by", "above 0", 0)
+    for name in ("resolution", "raise_by"):
+        if numbers[name] <= 0:
+            fail(name, "a number above 0", numbers[name])
     if not numbers["low"] < numbers["high"] <= numbers["ceiling"]:
         raise StudyError(
             f"{where}: search: expected low < high <= ceiling, got {numbers['low']:g}, "
             f"{numbers['high']:g}, {numbers['ceiling']:g}"
         )
     if (numbers["ceiling"] - numbers["low"]) / numbers["resolution"] > MAX_STEPS:
-        fail("resolution", f"at most {MAX_STEPS} grid values from low to ceiling", numbers)
+        fail(
+            "resolution",
+            f"at most {MAX_STEPS} grid values from low to ceiling",
+            numbers["resolution"],
+        )
     checks = table.get("checks", list(CHECKS))
     if not (
         isinstance(checks, list)
