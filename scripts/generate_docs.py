@@ -371,20 +371,26 @@ def mu_min_sweep(root: Path) -> str:
 
 
 def mu_min_controllers(root: Path) -> str:
-    """The minimum friction of every shipped controller at h/r = 1.0, 1.23 and 2.0."""
+    """The minimum friction of every shipped controller at h/r = 1.0, 1.23 and 2.0: a row
+    per controller, a column per suspension and h/r."""
     rows = _limits(root, "mu_min_controllers")
     if rows is None:
         return _missing(RESULTS / "mu_min_controllers.csv", MU_MIN_CONTROLLERS)
-    title = (
-        "µ_min of every controller on each suspension, bisected to 0.01 with "
-        "studies/mu_min.toml's protocol (`studies/mu_min_controllers.toml`, every tested µ in "
-        "docs/results/mu_min_controllers.csv; not climbed: no µ up to 3):"
-    )
-    out = []
-    for suspension in dict.fromkeys(r["rover.suspension"] for r in rows):
-        mine = [r for r in rows if r["rover.suspension"] == suspension]
-        out.append(_mu_min_grid(mine, _pairs(mine), f"{title.rstrip(':')}, {suspension}:"))
-    return "\n".join(out)
+    by = {(r["controller"], r["rover.suspension"], r["h_over_r"]): r for r in rows}
+    columns = list(dict.fromkeys((r["rover.suspension"], r["h_over_r"]) for r in rows))
+    lines = [
+        "µ_min of every controller, bisected to 0.01 on studies/mu_min.toml's runs with five "
+        "checks above each result (`studies/mu_min_controllers.toml`, every tested µ in "
+        "docs/results/mu_min_controllers.csv; not climbed: neither at the carpet preset 1.1 "
+        "nor at 3):",
+        "",
+        "| controller | " + " | ".join(f"{s}, h/r {q:.2f}" for s, q in columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
+    for controller in dict.fromkeys(r["controller"] for r in rows):
+        cells = [_mu(by[controller, s, q]) if (controller, s, q) in by else "–" for s, q in columns]
+        lines.append(f"| {controller} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def mu_min_variants(root: Path) -> str:
