@@ -40,8 +40,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import highspy
 import numpy as np
-from scipy.optimize import linprog
 
 from smac.geometry import RoverGeometry
 
@@ -107,6 +107,7 @@ class QuasiStatic:
         self.geometry, self.masses = geometry, masses
         self.mass = sum(m.mass for m in masses)
         self.weight = self.mass * GRAVITY
+        self._lp: _MinRatio | None = None  # traction_optimal's program, kept between calls
 
     def wheel_centers(self, config: Configuration) -> np.ndarray:
         """(6, 2) wheel centers (x, z) relative to the chassis origin in world axes, m."""
@@ -231,29 +232,20 @@ class QuasiStatic:
         program, but a short sequence of them: the normalized Dinkelbach iteration for
         generalized fractional programs (Crouzeix, Ferland and Schaible 1985, their
         method 2; superlinear), each step the linear program min s subject to
-        (|T_i| - mu_k N_i) / N_i^k <= s, solved by HiGHS. ``start``: the previous
-        solution (a control step's is a good start for the next). None when no
-        equilibrium exists within the torque limit."""
+        (|T_i| - mu_k N_i) / N_i^k <= s, solved by HiGHS (:class:`_MinRatio`).
+        ``start``: the previous solution (a control step's is a good start for the
+        next). None when no equilibrium exists within the torque limit."""
         a, b = self.equations(config, gamma, forward)
         tmax = torque_limit / self.geometry.wheel_radius
-        bounds = [(MIN_LOAD * self.weight, None)] * 6 + [(-tmax, tmax)] * 6 + [(None, None)]
-        a_eq = np.hstack([a, np.zeros((7, 1))])
-        cost = np.zeros(13)
-        cost[12] = 1.0
-        slack = -np.ones((6, 1))
+        if self._lp is None or self._lp.tmax != tmax:
+            self._lp = _MinRatio(MIN_LOAD * self.weight, tmax)
+        self._lp.equilibrium(a, b)
         mu, scale = (0.0, np.ones(6)) if start is None else (start.ratio, start.normal)
         for _ in range(MAX_ITERATIONS):
-            inverse = np.diag(1.0 / scale)
-            a_ub = np.vstack(
-                [
-                    np.hstack([-mu * inverse, inverse, slack]),
-                    np.hstack([-mu * inverse, -inverse, slack]),
-                ]
-            )
-            res = linprog(cost, a_ub, np.zeros(12), a_eq, b, bounds, method="highs")
-            if res.status != 0:
+            x = self._lp.solve(mu, scale)
+            if x is None:
                 return None
-            normal, traction = res.x[:6], res.x[6:12]
+            normal, traction = x[:6], x[6:12]
             new = float(np.max(np.abs(traction) / normal))
             converged = abs(new - mu) <= TOLERANCE
             mu, scale = new, normal
@@ -283,3 +275,56 @@ class QuasiStatic:
         if ratio > mu_limit:
             return None
         return Forces(normal, traction, self.geometry.wheel_radius * traction, ratio)
+
+
+class _MinRatio:
+    """The linear program of one Dinkelbach step of :meth:`QuasiStatic.traction_optimal`,
+    in one HiGHS model kept between calls: x = (N_0..N_5, T_0..T_5, s), minimize s
+    subject to the seven equilibrium rows A u = b and the twelve rows
+    (+-T_i - mu N_i) / N_i^k - s <= 0, N_i >= ``min_load``, |T_i| <= ``tmax``. Each call
+    changes only coefficients, so HiGHS starts from the last optimal basis (scipy's
+    ``linprog`` builds and checks the model anew every call, ten times the solve)."""
+
+    def __init__(self, min_load: float, tmax: float):
+        self.tmax = tmax
+        inf = highspy.kHighsInf
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = 13, 19
+        lp.col_cost_ = np.r_[np.zeros(12), 1.0]
+        lp.col_lower_ = np.r_[np.full(6, min_load), np.full(6, -tmax), -inf]
+        lp.col_upper_ = np.r_[np.full(6, inf), np.full(6, tmax), inf]
+        lp.row_lower_ = np.r_[np.zeros(7), np.full(12, -inf)]
+        lp.row_upper_ = np.zeros(19)
+        # Column-wise: N_i and T_i in the seven equilibrium rows and in wheel i's two
+        # ratio rows (7 + i: +T_i, 13 + i: -T_i), s in the twelve ratio rows.
+        rows = [np.r_[np.arange(7), 7 + i % 6, 13 + i % 6] for i in range(12)]
+        rows.append(np.arange(7, 19))
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = np.r_[0, np.cumsum([len(r) for r in rows])]
+        lp.a_matrix_.index_ = np.concatenate(rows)
+        lp.a_matrix_.value_ = np.r_[np.ones(12 * 9), -np.ones(12)]
+        self.highs = highspy.Highs()
+        self.highs.setOptionValue("output_flag", False)
+        self.highs.passModel(lp)
+
+    def equilibrium(self, a: np.ndarray, b: np.ndarray) -> None:
+        """Set the equilibrium rows: A (7, 12), b (7,)."""
+        h = self.highs
+        for col in range(12):
+            for row in range(7):
+                h.changeCoeff(row, col, float(a[row, col]))
+        h.changeRowsBounds(7, np.arange(7, dtype=np.int32), b, b)
+
+    def solve(self, mu: float, scale: np.ndarray) -> np.ndarray | None:
+        """The optimal x (13,) of the step at ``mu`` and normal forces ``scale`` (the
+        last step's), None if the program has no solution."""
+        h = self.highs
+        for i in range(6):
+            h.changeCoeff(7 + i, i, -mu / scale[i])
+            h.changeCoeff(13 + i, i, -mu / scale[i])
+            h.changeCoeff(7 + i, 6 + i, 1.0 / scale[i])
+            h.changeCoeff(13 + i, 6 + i, -1.0 / scale[i])
+        h.run()
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            return None
+        return np.array(h.getSolution().col_value)

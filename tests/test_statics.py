@@ -145,3 +145,21 @@ def feasible(a, b, mu) -> bool:
     bounds = [(1e-3 * b[1], None)] * 6 + [(None, None)] * 6
     res = linprog(np.zeros(12), a_ub, np.zeros(12), a, b, bounds, method="highs")
     return res.status == 0
+
+
+def test_the_kept_program_answers_as_a_fresh_one_after_other_problems():
+    # traction_optimal keeps its HiGHS model between calls and changes only its
+    # coefficients: after a different problem, and after one with no solution (a torque
+    # limit too low to hold the rover on the slope), it must still give a fresh model's.
+    qs = model(Simulation(scenario_file.load("step_carpet")))
+    config = Configuration(0.1, (0.3, -0.05), 0.02)
+    faces = np.array([0.9, 0.1, 0.1, 0.6, 0.1, 0.0])
+    fresh = model(Simulation(scenario_file.load("step_carpet"))).traction_optimal(
+        config, faces, 2.0, 1.5
+    )
+    qs.traction_optimal(config, np.zeros(6), 0.0, 1.5)
+    assert qs.traction_optimal(config, faces, 2.0, 0.01) is None
+    kept = qs.traction_optimal(config, faces, 2.0, 1.5, start=fresh)
+    assert kept.ratio == pytest.approx(fresh.ratio, abs=1e-9)
+    a, b = qs.equations(config, faces, 2.0)  # the optimum's forces need not be unique
+    np.testing.assert_allclose(a @ np.r_[kept.normal, kept.traction], b, atol=1e-6 * qs.weight)
