@@ -117,14 +117,21 @@ class KinematicAngles:
     wheel gets its angle from the front link. Where the link barely turns (|l a'| below
     ``min_turn`` times the speed: smooth terrain, or the rover at rest) the relations do
     not determine the angles, the published method's blind spot (the SMAC paper's
-    remark): each wheel keeps its last angle relative to its link (at the start, the
-    link's slope)."""
+    remark). If both wheels roll (faster than ``rolling`` m/s) the link translates, so
+    both move along one direction and touch the ground at one angle: taken to be the
+    link's (the ground under both one plane), since the relations do not say which. If
+    not (the rover held at a face), each wheel keeps its last angle relative to its link
+    (at the start, the link's slope). Without the first rule the angle a front wheel had
+    on a face stays with it, relative to its link, once it is on the flat above, and the
+    distribution keeps pushing it up a face that is no longer there."""
 
     needs_estimate = False
 
-    def __init__(self, geom: RoverGeometry, tau: float = 0.2, min_turn: float = 0.05):
+    def __init__(
+        self, geom: RoverGeometry, rolling: float, tau: float = 0.2, min_turn: float = 0.05
+    ):
         self.pairs = _Pairs(geom, tau)
-        self.min_turn = min_turn
+        self.rolling, self.min_turn = rolling, min_turn
         self.reset()
 
     def reset(self) -> None:
@@ -136,7 +143,9 @@ class KinematicAngles:
         for link, (i, j) in enumerate(LINKS):
             solved = _solve_link(speeds[i], speeds[j], lengths[link] * rates[link], self.min_turn)
             if solved is None:
-                continue
+                if min(speeds[i], speeds[j]) <= self.rolling:
+                    continue  # held: the last angles stand
+                solved = (0.0, 0.0)  # translating: both at the link's slope
             if link in (0, 2):  # the bogie link: front and middle wheels
                 self.relative[i], self.relative[j] = solved
             else:  # the chassis link: its trailing (back) wheel only
@@ -256,7 +265,11 @@ class EkfAngles:
     and the link rate plugged in (``noise``, m/s), and each angle is pulled weakly
     toward its link's slope (``prior`` rad), so that where the relations say nothing
     (no turning, no rolling) the estimate relaxes to the terrain plane under the wheels
-    instead of drifting."""
+    instead of drifting. Where a link translates (both wheels rolling faster than
+    ``rolling`` m/s, the link turning less than :class:`KinematicAngles`' ``min_turn``)
+    the relations say only that its wheels touch at one angle, and the pull toward its
+    slope is firmer (``translating`` rad), for the reason :class:`KinematicAngles` gives:
+    the angle a face gave would otherwise stay while the rover rolls on from it."""
 
     needs_estimate = False
 
@@ -264,14 +277,18 @@ class EkfAngles:
         self,
         geom: RoverGeometry,
         dt: float,
+        rolling: float,
         tau: float = 0.2,
         process: float = 1.0,
         noise: float = 0.003,
         prior: float = 0.5,
+        translating: float = 0.05,
+        min_turn: float = 0.05,
     ):
         self.geom, self.dt, self.tau = geom, dt, tau
         self.q = process**2 * dt
         self.noise, self.prior = noise, prior
+        self.rolling, self.translating, self.min_turn = rolling, translating, min_turn
         self.reset()
 
     def reset(self) -> None:
@@ -285,8 +302,12 @@ class EkfAngles:
             self.gamma = slopes.copy()
         cov = self.cov + self.q * np.eye(6)
         rows, residual, variance = [], [], []
+        pull = np.full(6, self.prior)
         for link, (i, j) in enumerate(LINKS):
             a, w = angles[link], lengths[link] * rates[link]
+            v = min(speeds[i], speeds[j])
+            if v > self.rolling and abs(w) < self.min_turn * max(speeds[i], speeds[j]):
+                pull[[i, j]] = self.translating
             d1, d2 = self.gamma[i] - a, self.gamma[j] - a
             v1, v2 = speeds[i], speeds[j]
             h = np.array(
@@ -303,7 +324,7 @@ class EkfAngles:
             row[i] = 1.0
             rows.append(row)
             residual.append(slopes[i] - self.gamma[i])
-            variance.append(self.prior**2)
+            variance.append(pull[i] ** 2)
         h = np.array(rows)
         s = h @ cov @ h.T + np.diag(variance)
         gain = np.linalg.solve(s, h @ cov).T
@@ -320,26 +341,40 @@ class SpeedLoop:
     the six wheels' encoder rates times r, so that one spinning wheel does not fool it),
     giving the traction (N) the wheels must add to the equilibrium's, within
     +-``limit``. The integral unwinds ``unwind`` times faster than it winds up, and
-    never below zero, and is dropped when every wheel turns at more than twice the
-    command (the rover racing, not a few wheels spinning): the force that pushed the
-    rover up a face is far more than rolling on needs, and would otherwise hurl the
-    rover off the top."""
+    never below zero, and is dropped when every wheel turns faster than ``release``
+    times the command (the rover running ahead, not a few wheels spinning at a face,
+    where the integral is what climbs it): the force that pushed the rover up a face is
+    far more than rolling on needs, and would otherwise hurl the rover off the top. The
+    gains must be made for the mass the wheels accelerate, the rover's and the drives'
+    rotors seen through their gears (:func:`effective_mass`)."""
 
     def __init__(
-        self, speed: float, radius: float, kp: float, ki: float, limit: float, unwind: float = 4.0
+        self,
+        speed: float,
+        radius: float,
+        kp: float,
+        ki: float,
+        limit: float,
+        unwind: float = 4.0,
+        release: float = 1.25,
     ):
         self.speed, self.radius = speed, radius
         self.kp, self.ki, self.limit, self.unwind = kp, ki, limit, unwind
+        self.release = release
         self.reset()
 
     def reset(self) -> None:
         self.integral, self.t = 0.0, None
+        self.ahead = False  # every wheel faster than release times the command
 
     def update(self, meas: Measurement) -> float:
         rates = meas.wheel_rate[np.isfinite(meas.wheel_rate)]
         speed = self.radius * float(np.median(rates)) if rates.size else self.speed
         error = self.speed - speed
-        if rates.size and self.radius * float(rates.min()) > 2.0 * self.speed:
+        self.ahead = bool(rates.size) and self.radius * float(rates.min()) > (
+            self.release * self.speed
+        )
+        if self.ahead:
             # Off the top of a face: what pushed the rover up it would now race it on.
             self.integral = 0.0
         elif self.t is not None:
@@ -353,13 +388,22 @@ class SpeedLoop:
         return min(max(self.kp * error + self.ki * self.integral, -self.limit), self.limit)
 
 
+def effective_mass(mass: float, reflected_inertia: float, radius: float) -> float:
+    """The mass (kg) six driven wheels accelerate: the rover's ``mass`` and each drive's
+    rotor inertia through its gear (``reflected_inertia``, kg m^2 at the wheel) over r^2.
+    For the default drives the rotors are three times the 6 kg rover."""
+    return mass + 6.0 * reflected_inertia / radius**2
+
+
 class TorqueDistribution:
     """Wheel torques (N m, ``mode = "torque"``) from the quasi-static model: the
     equilibrium's tractions at the contact angles ``angles`` gives, plus the speed
     loop's correction, spread over the wheels in proportion to their normal forces, so
     that it raises every wheel's traction-to-normal ratio alike and the distribution
     stays the one that needs the least friction (at a face the front wheel's share
-    pushes it up the face, where its traction points).
+    pushes it up the face, where its traction points). While the rover runs ahead of the
+    command (:attr:`SpeedLoop.ahead`) the equilibrium's forward tractions are dropped,
+    its braking ones kept.
 
     ``criterion``: ``"traction"`` (Lamon and Siegwart, Krebs et al.: always the
     distribution that needs the least friction) or ``"rtc"`` (Iagnemma and Dubowsky: the
@@ -428,4 +472,11 @@ class TorqueDistribution:
             return np.full(6, correction * r / 6.0)
         self.last = forces
         share = chosen.normal / chosen.normal.sum()
-        return r * (chosen.traction + correction * share)
+        traction = chosen.traction
+        if self.loop.ahead:
+            # The equilibrium is the rover's at the contact angles it was given; running
+            # ahead, those are likely a face's it has left behind (the angle sources lag
+            # by their filters), and their forward push would race it on. Its braking
+            # (downhill) stays.
+            traction = np.minimum(traction, 0.0)
+        return r * (traction + correction * share)

@@ -10,7 +10,8 @@ from rover_sim.scene import scenario_file
 from rover_sim.scene.geometry import rover_geometry
 from rover_sim.sim.runner import run
 from smac.estimator import Estimate, SideEstimate
-from smac.traction import ProfileAngles, _solve_link
+from smac.measurement import Measurement
+from smac.traction import KinematicAngles, ProfileAngles, _solve_link
 
 
 @pytest.mark.parametrize("g1, g2, a", [(0.6, 0.1, 0.3), (1.4, 0.0, 0.5), (-0.2, 0.3, 0.05)])
@@ -24,6 +25,33 @@ def test_the_link_relations_give_back_the_contact_angles_they_were_made_from(g1,
     assert first == pytest.approx(g1 - a, abs=1e-9)
     assert second == pytest.approx(g2 - a, abs=1e-9)
     assert _solve_link(v1, v1, 0.0, min_turn=0.01) is None  # no turn: nothing known
+
+
+def test_kinematic_angles_return_to_the_links_slope_once_the_link_translates():
+    # The left bogie turns for a second, its front wheel faster than its middle one (a
+    # front wheel climbing), then stops turning while every wheel rolls on at one speed.
+    # The relations solved a steep angle for the front wheel while the link turned; once
+    # it only translates, both its wheels move along one line: they are at the link's
+    # slope, not at the angle the face gave (the overspeed of issue 24 on the smooth step).
+    geometry = rover_geometry()
+    r, dt, speed = geometry.wheel_radius, 0.02, 0.03
+    angles = KinematicAngles(geometry, rolling=0.5 * speed)
+    wheel, phi = np.zeros(6), 0.0
+    for k in range(300):
+        turning = k < 50
+        rate = 0.2 if turning else 0.0
+        ground = np.full(6, speed)
+        ground[0] = 2.0 * speed if turning else speed
+        # Joint angles: the absolute rotation (ground speed over r) plus the mount's pitch.
+        wheel[[0, 1]] += geometry.mount_phi * rate * dt
+        wheel += ground / r * dt
+        phi += rate * dt
+        meas = Measurement(0.0 + k * dt, 0.0, np.array([phi, 0.0, 0.0]), wheel.copy(), ground / r)
+        gamma = angles.update(meas)
+        slope = 0.0 + phi + geometry.alpha0  # the left bogie link's world angle
+        if k == 49:
+            assert gamma[0] - slope > 0.1  # solved: steeper than the link
+    np.testing.assert_allclose(gamma[:2], slope, atol=1e-9)
 
 
 def side(profile, front, middle, back, slope):
@@ -57,3 +85,20 @@ def test_the_shipped_torque_controllers_hold_the_speed_on_flat_ground(controller
     # After a second to get going, within a third of the commanded 0.03 m/s on average.
     assert abs(speed[50:].mean() - scn.rover.speed) < scn.rover.speed / 3
     assert np.isfinite(result.log["wheel_torque_cmd"]).all()
+
+
+@pytest.mark.parametrize("controller", ["torque_dist_smac", "rtc"])
+def test_off_the_top_of_a_face_the_torque_controllers_hold_the_speed(controller):
+    # The front wheels meet the 8 cm face after about a second and are pushed up it: the
+    # force that did it must not race the rover on from the top (issue 24: 0.1 m/s on
+    # average over these 8 s, ten times the command at its peak, before the speed loop
+    # knew the mass its wheels accelerate and dropped its integral as the wheels ran ahead).
+    scn = scenario_file.load(
+        "step_carpet", ["terrain.x=0.35", "duration=8", f"controller.type={controller}"]
+    )
+    log = run(scn).log
+    assert log["wheel_center_true"][-1, 0, 1] > 0.1  # the front wheel is up
+    t, x = log["t"], log["chassis_pose"][:, 0]
+    moving = t > 1.0
+    mean = (x[-1] - x[moving][0]) / (t[-1] - t[moving][0])
+    assert 0.5 * scn.rover.speed < mean < 1.5 * scn.rover.speed

@@ -49,6 +49,7 @@ from smac.traction import (
     ProfileAngles,
     SpeedLoop,
     TorqueDistribution,
+    effective_mass,
 )
 
 
@@ -81,23 +82,29 @@ def _smac(scenario: Scenario, sim: Simulation, paths: SidePaths) -> Controller:
     )
 
 
+# The contact-angle sources take a link's wheels to roll (not to be held at a face) when
+# both turn faster than this fraction of the commanded speed.
+ROLLING = 0.5
+
+
 def _torque_distribution(
     scenario: Scenario, sim: Simulation, angles, criterion: str = "traction"
 ) -> TorqueDistribution:
     """The quasi-static model's torque controllers (``smac.traction``) for this rover:
     its masses from the model, its drives' torque limit, and a speed loop whose
-    proportional gain gives the rover's mass a 0.2 s time constant, its integral gain
-    four times that per second."""
+    proportional gain gives the mass the wheels accelerate (the rover's and the rotors')
+    a 0.2 s time constant, its integral gain four times that per second."""
     model = QuasiStatic(sim.geometry, read_masses(sim.model, names.PREFIX))
     drive = scenario.rover.drive
     r = sim.geometry.wheel_radius
-    kp = model.mass / 0.2  # N per m/s
+    kp = effective_mass(model.mass, drive.reflected_inertia, r) / 0.2  # N per m/s
     loop = SpeedLoop(scenario.rover.speed, r, kp, 4.0 * kp, 6.0 * drive.stall_torque / r)
     return TorqueDistribution(model, angles, loop, drive.stall_torque, criterion)
 
 
 def _torque_dist(scenario: Scenario, sim: Simulation, paths: SidePaths) -> Controller:
-    return _torque_distribution(scenario, sim, KinematicAngles(sim.geometry))
+    rolling = ROLLING * scenario.rover.speed
+    return _torque_distribution(scenario, sim, KinematicAngles(sim.geometry, rolling))
 
 
 def _torque_dist_smac(scenario: Scenario, sim: Simulation, paths: SidePaths) -> Controller:
@@ -105,7 +112,7 @@ def _torque_dist_smac(scenario: Scenario, sim: Simulation, paths: SidePaths) -> 
 
 
 def _rtc(scenario: Scenario, sim: Simulation, paths: SidePaths) -> Controller:
-    angles = EkfAngles(sim.geometry, scenario.control_dt)
+    angles = EkfAngles(sim.geometry, scenario.control_dt, ROLLING * scenario.rover.speed)
     return _torque_distribution(scenario, sim, angles, "rtc")
 
 
