@@ -384,6 +384,9 @@ class ClosedLoop:
             **truth,
             # None when no wheel ever touched rigid ground with MIN_NORMAL (soil only).
             "mu_required_max": float(np.nanmax(mu)) if np.isfinite(mu).any() else None,
+            # The maximum is the ground's friction wherever a wheel slid once; the 95th
+            # percentile over the intervals says what the run needed most of the time.
+            "mu_required_p95": float(np.nanpercentile(mu, 95)) if np.isfinite(mu).any() else None,
         }
         if self.est_log is not None:
             logs |= {

@@ -78,6 +78,16 @@ METRICS = (
     Metric("traverse_time", "traverse time", "s", lambda s: s["traverse_time_s"]),
     Metric("stall_back", "stall time, back", "s", lambda s: _stall(s)["back"]),
     Metric("stall_max", "stall time, max over positions", "s", lambda s: max(_stall(s).values())),
+    Metric(
+        "mu_required_max", "peak required friction", "", lambda s: s["mu_required_max"], "{:.2f}"
+    ),
+    Metric(
+        "mu_required_p95",
+        "required friction, 95th percentile",
+        "",
+        lambda s: s["mu_required_p95"],
+        "{:.2f}",
+    ),
     Metric("success", "success rate", "", lambda s: float(s["success"]), "{:.2f}", proportion=True),
     Metric("profile_rmse", "profile RMSE", "m", lambda s: s["profile_rmse_m"], **_MM, shown="mm"),
     Metric("loc_rmse", "localization RMSE", "m", lambda s: s["loc_rmse_m"], **_MM, shown="mm"),
@@ -85,7 +95,15 @@ METRICS = (
 
 # The figures a comparison is judged by: the per-seed plot shows them, and the report says
 # when one of them falls into groups (:func:`split_report`).
-HEADLINE = ("slip_distance", "energy", "traverse_time", "stall_back", "stall_max")
+HEADLINE = (
+    "slip_distance",
+    "energy",
+    "traverse_time",
+    "stall_back",
+    "stall_max",
+    "mu_required_max",
+    "mu_required_p95",
+)
 # A seed counts as stalling in the split report when a position's stall time exceeds this.
 # Every step_carpet run stalls its middle and back wheels about 0.6 s while the front wheel
 # is pushed up the face; when the back wheels reach theirs, the front and middle wheels
