@@ -305,6 +305,7 @@ class _MinRatio:
         lp.a_matrix_.value_ = np.r_[np.ones(12 * 9), -np.ones(12)]
         self.highs = highspy.Highs()
         self.highs.setOptionValue("output_flag", False)
+        self.highs.setOptionValue("threads", 1)  # a 13-column program: no worker pool
         self.highs.passModel(lp)
 
     def equilibrium(self, a: np.ndarray, b: np.ndarray) -> None:
