@@ -31,7 +31,9 @@ The results files, and what writes each:
 - ``docs/results/throughput.md``, ``study_speed.md`` and ``numerics.md``:
   ``bench/bench_throughput.py``, ``bench_study.py`` and ``bench_numerics.py`` with
   ``--write``, verbatim;
-- ``docs/results/controller_benchmark.md``: ``scripts/controller_benchmark.py``, verbatim.
+- ``docs/results/controller_benchmark.json``: the ``summaries.json`` that
+  ``rover-sim sweep studies/controller_benchmark.toml --out DIR`` writes, copied;
+- ``docs/results/controller_steps.json``: ``scripts/controller_steps.py``.
 
 An unknown NAME, or a block that is not closed, is one line and exit code 2.
 """
@@ -301,9 +303,91 @@ def numerics(root: Path) -> str:
     return _verbatim(root, "numerics", "`bench/bench_numerics.py --write`")
 
 
+BENCHMARK = (
+    "`rover-sim sweep studies/controller_benchmark.toml --out DIR` (its summaries.json, copied)"
+)
+# The benchmark's figures per controller: (metric key, how its cell is formatted).
+BENCHMARK_METRICS = (
+    ("slip_distance", "{:.3f}"),
+    ("energy", "{:.1f}"),
+    ("traverse_time", "{:.1f}"),
+    ("mu_required_max", "{:.2f}"),
+    ("mu_required_p95", "{:.2f}"),
+)
+
+
 def controller_benchmark(root: Path) -> str:
-    """The torque controllers beside the rate controllers, per scenario."""
-    return _verbatim(root, "controller_benchmark", "`scripts/controller_benchmark.py`")
+    """Per scenario, every controller of the benchmark: seeds that crossed, and each
+    figure's median [95 % interval] with its paired difference against fixed speed."""
+    name = "controller_benchmark.json"
+    summaries = _summaries(root, name)
+    if summaries is None:
+        return _missing(RESULTS / name, BENCHMARK)
+    table, diffs = compare.aggregate(summaries)
+    metrics = {m.key: m for m in compare.METRICS}
+    seeds = max(e["success"].n for e in table.values())
+    head = [metrics[k].heading for k, _ in BENCHMARK_METRICS]
+    lines = [
+        f"{seeds} randomized seeds per scenario and controller, paired by seed. Each cell: "
+        "the median over the seeds [95 % bootstrap interval]; under it, for every "
+        "controller but fixed, the paired difference against fixed speed relative to "
+        "fixed's median, median [95 % bootstrap interval], * = Wilcoxon signed-rank "
+        "p < 0.05. Traverse times are over the seeds that crossed.",
+        "",
+    ]
+    for scenario in dict.fromkeys(s for s, _ in table):
+        lines += [
+            f"**{scenario}**",
+            "",
+            "| controller | crossed | " + " | ".join(head) + " |",
+            "|---" * (len(head) + 2) + "|",
+        ]
+        base = table[scenario, "fixed"]
+        for (s, controller), est in table.items():
+            if s != scenario:
+                continue
+            success = est["success"]
+            cells = [f"{round(success.value * success.n)} of {success.n}"]
+            d = diffs.get((scenario, controller))
+            for key, fmt in BENCHMARK_METRICS:
+                cell = est[key].format(fmt)
+                if d is not None:
+                    cell += f"<br>{_relative(d[key], base[key])}"
+                cells.append(cell)
+            lines.append(f"| {controller} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def controller_steps(root: Path) -> str:
+    """Per scenario and controller (seed 0): the chassis speed against the command and the
+    time command() took per control step."""
+    path = root / RESULTS / "controller_steps.json"
+    if not path.is_file():
+        return _missing(RESULTS / "controller_steps.json", "`scripts/controller_steps.py`")
+    runs = json.loads(path.read_text())["runs"]
+    lines = [
+        "| scenario | controller | mode | chassis speed: median / mean / peak (m/s) "
+        "| command() wall: median / p99 (ms) | command() CPU: median / p99 (ms) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        note = " (ended: " + r["error"] + ")" if "error" in r else ""
+        lines.append(
+            f"| {r['scenario']} | {r['controller']} | {r['mode']} "
+            f"| {r['speed_median_mps']:.4f} / {r['speed_mean_mps']:.4f} / "
+            f"{r['speed_max_mps']:.3f}{note} "
+            f"| {r['command_wall_ms_median']:.2f} / {r['command_wall_ms_p99']:.2f} "
+            f"| {r['command_cpu_ms_median']:.2f} / {r['command_cpu_ms_p99']:.2f} |"
+        )
+    speeds = sorted({r["command_speed_mps"] for r in runs})
+    lines += [
+        "",
+        f"Commanded speed {', '.join(f'{v:g}' for v in speeds)} m/s. The median chassis "
+        "speed is over the control steps after the first second; the mean is the distance "
+        "over the run's time; the peak, the largest over one control step.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 GENERATORS: dict[str, Callable[[Path], str]] = {
@@ -321,6 +405,7 @@ GENERATORS: dict[str, Callable[[Path], str]] = {
     "study_speed": study_speed,
     "numerics": numerics,
     "controller_benchmark": controller_benchmark,
+    "controller_steps": controller_steps,
 }
 
 

@@ -146,3 +146,29 @@ def test_the_tutorial_prose_names_the_climb_controller_s_changes(tmp_path):
     _write(tmp_path, "controllers_tutorial.json", summaries)
     text = generate_docs.controllers_tutorial(tmp_path)
     assert "total slip distance by +20 %" in text and "5 of 5 seeds crossed" in text
+
+
+def test_the_controller_benchmark_gives_each_controller_against_fixed(tmp_path):
+    summaries = [_summary("hill_wood", "fixed", k, 1.0) for k in range(5)]
+    summaries += [_summary("hill_wood", "torque_dist", k, 0.5) for k in range(5)]
+    for s in summaries:
+        s |= {"traverse_time_s": 30.0, "mu_required_max": 0.7, "mu_required_p95": 0.2}
+    _write(tmp_path, "controller_benchmark.json", summaries)
+    text = generate_docs.controller_benchmark(tmp_path)
+    row = next(line for line in text.splitlines() if line.startswith("| torque_dist |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "5 of 5"
+    assert cells[2].startswith("0.502") and "<br>-50 %" in cells[2]  # slip against fixed
+    assert cells[5].startswith("0.70")  # mu_required_max
+
+
+def test_the_controller_steps_table_has_a_row_per_run(tmp_path):
+    run = {"scenario": "hill_wood", "controller": "rtc", "mode": "torque"}
+    run |= {"command_speed_mps": 0.03, "speed_median_mps": 0.0297, "speed_mean_mps": 0.031}
+    run |= {"speed_max_mps": 0.06, "command_wall_ms_median": 1.5, "command_wall_ms_p99": 25.0}
+    run |= {"command_cpu_ms_median": 1.4, "command_cpu_ms_p99": 2.3}
+    _write(tmp_path, "controller_steps.json", {"meta": {}, "runs": [run]})
+    lines = generate_docs.controller_steps(tmp_path).splitlines()
+    assert lines[2] == (
+        "| hill_wood | rtc | torque | 0.0297 / 0.0310 / 0.060 | 1.50 / 25.00 | 1.40 / 2.30 |"
+    )
