@@ -57,11 +57,18 @@ def result(tmp_path_factory):
 
 
 def test_mp4_reads_back(result):
+    """The video is the sensor's window around the scene, and calibration.json is the
+    calibration of that window."""
     out, _, track = result
     capture = cv2.VideoCapture(str(out / "video.mp4"))
     assert capture.isOpened()
-    assert int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)) == 640
-    assert int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)) == 360
+    x0, y0, w, h = video.frame_window(scenario_file.from_dict(CLIP))
+    assert (
+        int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+        int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+    ) == (w, h)
+    assert w * h < 0.5 * 640 * 360 and x0 % 2 == y0 % 2 == w % 2 == h % 2 == 0
+    assert Calibration.load(out / "calibration.json").image_size == (w, h)
     count = 0
     while capture.read()[0]:
         count += 1
@@ -217,3 +224,21 @@ def test_frame_shows_a_room_a_label_and_a_legend(result):
     assert "SMAC wheel-center estimate" in texts and len(texts) == 6
     bare = {k: log[k] for k in ("t", "wheel_center_true")}
     assert len(Overlay(calib, tracker, bare, trails=False).legend_rows()) == 1
+
+
+def test_calibration_is_cached_for_its_window(tmp_path, monkeypatch):
+    """calibration.json is reused for the same camera and window, remade for another."""
+    from rover_sim.optics import calibration
+
+    sc = scenario_file.from_dict(CLIP)
+    window = video.frame_window(sc)
+    made = calibration.calibrate_cached(sc, tmp_path, window)
+    assert made.image_size == window[2:]
+
+    def refuse(_):
+        raise AssertionError("calibrated again")
+
+    monkeypatch.setattr(calibration, "calibrate", refuse)
+    assert calibration.calibrate_cached(sc, tmp_path, window).setup == made.setup
+    with pytest.raises(AssertionError, match="calibrated again"):
+        calibration.calibrate_cached(sc, tmp_path, (window[0] + 2, *window[1:]))
