@@ -260,13 +260,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise UsageError(
                 "--export parquet needs pyarrow: pip install 'smac-rover-testbed[parquet]'"
             ) from None
-    result = _run_study(study, args)
+    from rover_sim.studies import sections
+
+    sections.check(study)
+    result = sweep.stored_result(study, args.out) if args.from_store else _run_study(study, args)
     with _after(result):
         return _sweep_outputs(args, study, result)
 
 
 def _sweep_outputs(args: argparse.Namespace, study, result) -> int:
-    from rover_sim.studies import compare, outputs
+    from rover_sim.studies import compare, outputs, sections
     from rover_sim.studies.store import mixed_versions
 
     out = result.out
@@ -299,7 +302,13 @@ def _sweep_outputs(args: argparse.Namespace, study, result) -> int:
             + figures.sweep_figures(result, out / "figures")
         )
         print(f"figures: {len(drawn)} in {out / 'figures'}")
-    _write_report(result, f"Sweep: {Path(args.study).name}", [("Limits", "limits.md")])
+    shown = sections.write(result, Path(args.results) if args.results else None)
+    for _, name in shown:
+        print(
+            f"section: {out / name}"
+            + (f" (results files also in {args.results})" if args.results else "")
+        )
+    _write_report(result, f"Sweep: {Path(args.study).name}", [("Limits", "limits.md"), *shown])
     return _report(result)
 
 
@@ -597,6 +606,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot",
         action="store_true",
         help="draw every metric against each grid key, and the kept runs' figures",
+    )
+    p.add_argument(
+        "--results",
+        metavar="DIR",
+        help="also write the study's [report] sections' results files into DIR (docs/results)",
+    )
+    p.add_argument(
+        "--from-store",
+        action="store_true",
+        help="run nothing: write the tables, figures and report from the rows in DIR's store",
     )
     p.set_defaults(func=cmd_sweep)
 

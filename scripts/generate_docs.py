@@ -16,8 +16,11 @@ always what its file gives, and a file that appears, changes or goes makes the b
 The results files, and what writes each:
 
 - ``rover_sim/golden/reference.json``: ``rover-sim reproduce --update``;
-- ``docs/results/reproduction_summaries.json`` and ``claims.json``:
-  ``scripts/reproduce_paper.py`` (the study's summaries; each claim with its measured text);
+- ``docs/results/reproduction_summaries.json`` and ``claims.json``: the report section of
+  ``rover-sim sweep studies/reproduction.toml --results docs/results`` (the study's
+  summaries; each claim with its measured text);
+- ``docs/results/slip_sensing.md``: the report section of ``rover-sim sweep
+  studies/slip_sensing.toml --results docs/results``, verbatim;
 - ``docs/results/sensitivity_step_carpet.json``: the ``summaries.json`` that
   ``rover-sim sweep studies/sensitivity_step_carpet.toml --out DIR`` writes, copied;
 - ``docs/results/drive_stiffness.csv``: ``scripts/drive_stiffness.py`` on the sweep of
@@ -48,7 +51,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rover_sim.analysis.stats import Interval
-from rover_sim.studies import compare, golden
+from rover_sim.studies import compare, golden, sections
 from smac.measurement import POSITIONS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,7 +84,7 @@ def _relative(diff: Interval, base: Interval) -> str:
     return f"{scale * diff.value:+.0f} % [{scale * diff.lo:+.0f}, {scale * diff.hi:+.0f}]{star}"
 
 
-REPRODUCTION = "`scripts/reproduce_paper.py`"
+REPRODUCTION = "`rover-sim sweep studies/reproduction.toml --results docs/results`"
 
 
 def reproduction_claims(root: Path) -> str:
@@ -90,17 +93,7 @@ def reproduction_claims(root: Path) -> str:
     path = root / RESULTS / "claims.json"
     if not path.is_file():
         return _missing(RESULTS / "claims.json", REPRODUCTION)
-    lines = [
-        "| claim of the paper | what the testbed measures | deciding number and criterion "
-        "| reproduced |",
-        "|---|---|---|---|",
-    ]
-    for v in json.loads(path.read_text())["claims"]:
-        lines.append(
-            f"| {v['claim']} | {v['measure']} | {v['shown']}. Criterion: {v['criterion']} "
-            f"| {v['verdict']} |"
-        )
-    return "\n".join(lines) + "\n"
+    return sections.claims_markdown(json.loads(path.read_text())["claims"])
 
 
 def reproduction_comparison(root: Path) -> str:
@@ -286,6 +279,15 @@ def mu_min_sweep(root: Path) -> str:
     return _verbatim(root, "mu_min_sweep", "`scripts/mu_min_study.py sweep`")
 
 
+def slip_sensing(root: Path) -> str:
+    """The slip-sensing study's answer, the issue's figures and every table."""
+    return _verbatim(
+        root,
+        "slip_sensing",
+        "`rover-sim sweep studies/slip_sensing.toml --results docs/results`",
+    )
+
+
 def throughput(root: Path) -> str:
     """The closed loop's time against physics-only stepping of the same runs."""
     return _verbatim(root, "throughput", "`bench/bench_throughput.py --write`")
@@ -317,6 +319,7 @@ GENERATORS: dict[str, Callable[[Path], str]] = {
     "mu_min": mu_min,
     "mu_min_variants": mu_min_variants,
     "mu_min_sweep": mu_min_sweep,
+    "slip_sensing": slip_sensing,
     "throughput": throughput,
     "study_speed": study_speed,
     "numerics": numerics,

@@ -7,9 +7,14 @@ A study file (TOML)::
     controllers = ["fixed", "smac", "oracle"]    # the first is the tables' baseline
     seeds = 5                                     # or a list: [0, 1, 2]
     keep = "first_seed"                           # run folders kept: first_seed | all | none
+    keep_every_seed = { scenarios = ["step_carpet"], controllers = ["smac"] }  # and these
     video = false                                 # kept runs also render and track video
     [grid]                                        # dotted scenario keys -> values
     "terrain.height" = [0.04, 0.06, 0.08]
+    [variants.smac_gs]                            # a named controller variant (variants.py)
+    controller = "smac"
+    set = { "sensors.ground_speed" = true }
+    [report.reproduction]                         # a report section and its settings
 
 ``seeds = N`` means the scenario's own seed and the N - 1 after it, as in ``compare``.
 :func:`plan` resolves and checks every run before anything is written; :func:`run_study`
@@ -24,7 +29,6 @@ import dataclasses
 import fcntl
 import hashlib
 import itertools
-import json
 import math
 import tempfile
 import tomllib
@@ -38,6 +42,7 @@ from rover_sim.scene import model_checks, scenario, scenario_file, terrain, toml
 from rover_sim.sim import provenance
 from rover_sim.sim.progress import bar as progress_bar
 from rover_sim.studies import executors, interrupts, outputs
+from rover_sim.studies import variants as variant_table
 
 # StudyError lives with the store, which raises it too; the rest import it from here.
 from rover_sim.studies.store import FILE as STORE_FILE
@@ -55,7 +60,10 @@ SEEDS = scenario.TOP_LIMITS["seed"]
 @dataclass(frozen=True)
 class Study:
     """What to run. ``grid`` maps dotted scenario keys to the values to try, in order;
-    ``overrides`` (``--set``) apply to every run, before the grid."""
+    ``overrides`` (``--set``) apply to every run, before the grid. ``controllers`` name
+    types or ``variants``; ``keep_every_seed`` = (scenario names, controller names) whose
+    runs keep every seed's folder whatever ``keep`` says; ``report`` = (section name,
+    its settings) pairs for :mod:`rover_sim.studies.sections`."""
 
     scenarios: tuple[str, ...]
     controllers: tuple[str, ...]
@@ -65,17 +73,13 @@ class Study:
     video: bool = False
     overrides: tuple[str, ...] = ()
     source: str = "<study>"
+    variants: tuple[variant_table.Variant, ...] = ()
+    keep_every_seed: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
+    report: tuple[tuple[str, dict], ...] = ()
 
     @property
     def grid_keys(self) -> tuple[str, ...]:
         return tuple(k for k, _ in self.grid)
-
-
-def _literal(value: Any) -> str:
-    """A grid value as the TOML text of a ``--set`` override."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return json.dumps(value) if isinstance(value, str) else repr(value)
 
 
 def check_study(study: Study) -> Study:
@@ -96,10 +100,12 @@ def check_study(study: Study) -> Study:
 
     strings("scenarios", study.scenarios)
     controllers = strings("controllers", study.controllers)
-    unknown = [c for c in controllers if not scenario.is_controller_type(c)]
-    if unknown or len(set(controllers)) < len(controllers):
-        shipped = ", ".join(scenario.SHIPPED_CONTROLLERS)
-        fail("controllers", f"distinct names among {shipped} or MODULE:FACTORY", list(controllers))
+    if len(set(controllers)) < len(controllers):
+        fail("controllers", "distinct names", list(controllers))
+    variant_table.check(controllers, study.variants, where)
+    for key, names in zip(("scenarios", "controllers"), study.keep_every_seed, strict=True):
+        if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+            fail(f"keep_every_seed.{key}", "an array of names", names)
     seeds = study.seeds
     if isinstance(seeds, int) and not isinstance(seeds, bool):
         if not 1 <= seeds <= 10_000:
@@ -146,6 +152,7 @@ def check_study(study: Study) -> Study:
 
 
 STUDY_KEYS = ("scenarios", "controllers", "seeds", "keep", "video", "grid")
+STUDY_KEYS += ("keep_every_seed", "variants", "report")
 
 
 def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
@@ -163,6 +170,12 @@ def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
     grid = raw.get("grid", {})
     if not isinstance(grid, dict):
         raise StudyError(f"{path}: grid: expected a table of dotted keys and arrays")
+    every = raw.get("keep_every_seed", {})
+    if not isinstance(every, dict) or set(every) - {"scenarios", "controllers"}:
+        raise StudyError(f"{path}: keep_every_seed: expected a table of scenarios and controllers")
+    report = raw.get("report", {})
+    if not isinstance(report, dict) or not all(isinstance(v, dict) for v in report.values()):
+        raise StudyError(f"{path}: report: expected a table of section tables")
     # Scenario paths are relative to the study file, as a reader of the file expects.
     scenarios = raw["scenarios"]
     if isinstance(scenarios, list):
@@ -180,6 +193,9 @@ def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
             video=raw.get("video", False),
             overrides=tuple(overrides),
             source=str(path),
+            variants=variant_table.parse(raw.get("variants", {}), str(path)),
+            keep_every_seed=(every.get("scenarios", ()), every.get("controllers", ())),
+            report=tuple(report.items()),
         )
     )
 
@@ -266,18 +282,38 @@ def plan(study: Study) -> list[Job]:
                 "tables and run folders are keyed by name, so give each a distinct name"
             )
         files[scn_name] = path
+    for variant in study.variants:
+        strays = [s for s in variant.scenarios if s not in files]
+        if strays:
+            raise StudyError(
+                f"{study.source}: variants.{variant.name}: scenarios: {strays[0]!r} is not a "
+                f"scenario of the study ({', '.join(files)})"
+            )
+    every_scenario, every_controller = study.keep_every_seed
     keys = study.grid_keys
     # check_study counted the runs; the points are made one at a time, never as a list.
     points = itertools.product(*(values for _, values in study.grid))
+    scenario_names = {path: name for name, path in files.items()}
     jobs, seen = [], {}
     for path, values in itertools.product(files.values(), points):
         point = tuple(zip(keys, values, strict=True))
-        grid_overrides = [f"{k}={_literal(v)}" for k, v in point]
+        grid_overrides = [f"{k}={variant_table.literal(v)}" for k, v in point]
         for controller in study.controllers:
+            variant = variant_table.resolve(controller, study.variants)
+            if not variant.runs_on(scenario_names[path]):
+                continue
             where = f"{study.source}: {path.name} [{','.join(grid_overrides)}]" if point else None
+            if variant.overrides:
+                where = f"{where or study.source}: variants.{controller}"
             try:
                 base = scenario_file.load(
-                    path, [*study.overrides, *grid_overrides, f"controller.type={controller}"]
+                    path,
+                    [
+                        *study.overrides,
+                        *variant.overrides,
+                        *grid_overrides,
+                        f"controller.type={variant.controller}",
+                    ],
                 )
                 check_controller(base)
             except scenario.ScenarioError as err:
@@ -326,7 +362,8 @@ def plan(study: Study) -> list[Job]:
                         f"run as {seen[rid]}; the grid or the seeds repeat a run"
                     )
                 seen[rid] = f"{job.label} [{controller}, seed {seed}]"
-                if study.keep == "all" or (study.keep == "first_seed" and i == 0):
+                every = base.name in every_scenario and controller in every_controller
+                if every or study.keep == "all" or (study.keep == "first_seed" and i == 0):
                     folder = f"runs/{job.group_folder}/{controller}_seed{seed}"
                     job = dataclasses.replace(job, folder=folder)
                 jobs.append(job)
@@ -516,6 +553,21 @@ def run_study(
             )
         raise
     return result
+
+
+def stored_result(study: Study, out: str | Path) -> StudyResult:
+    """The study's rows already in ``out/results.sqlite``, whatever code version made them,
+    running nothing: to write its tables and report again after a change to them."""
+    planned = plan(study)
+    out = check_dir(out)
+    if not (out / STORE_FILE).is_file():
+        raise StudyError(f"--out {out}: no {STORE_FILE} to read the study's rows from")
+    store = Store(out / STORE_FILE)
+    try:
+        rows = store.rows(j.run_id for j in planned)
+    finally:
+        store.close()
+    return StudyResult(study, out, planned, rows, skipped=len(rows))
 
 
 def _run(study, planned, out, store, executor, force, progress, run_timeout) -> StudyResult:

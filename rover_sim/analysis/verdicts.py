@@ -1,56 +1,29 @@
-"""Reproduce the paper's results section: sweep, measure each claim over every seed, report.
+"""The paper's section 3.4 claims judged over seeds: from every run's measurements
+(:func:`rover_sim.analysis.claims.measure`, one dict per run) and the study's paired
+differences, each claim's deciding number with its 95 % interval and n, the criterion
+that judges it, stated beside it, and the verdict.
 
-    python scripts/reproduce_paper.py [--seeds 20] [--jobs N] [--out out/reproduction]
-        [--scenarios NAME ...] [--controllers NAME ...] [--docs docs]
-
-Runs the scenarios (default: every shipped one) with the controllers (default: fixed, SMAC
-and oracle) over ``--seeds`` seeds, as a study resumed from ``--out/results.sqlite``: run
-again, it runs only what is missing and rewrites the report. The SMAC runs of the claims'
-scenarios (:data:`CLAIM_SCENARIOS`) keep every seed's log, which the comparison does not
-(it keeps the first seed's), and each claim of the paper's section 3.4 is measured on
-all of them, both sides (:mod:`rover_sim.analysis.claims`), and judged by a criterion
-stated beside the number that decides it. The estimator's and controller's CPU time per
-control step is measured here, in this process, on one SMAC run of each claims scenario.
-
-Writes the committed results files ``DOCS/results/claims.json`` (every verdict with its
-deciding number, 95 % interval and n, the numbers beside it, the seeds and every run's
-measurements) and ``DOCS/results/reproduction_summaries.json`` (every run's summary), and
-``DOCS/REPRODUCTION.md``, whose tables are generated blocks filled from those files by
-``scripts/generate_docs.py`` (so the page and the README's headline table cannot disagree),
-with the figures of ``DOCS/figures/``.
+A verdict is a dict, as ``claims.json`` stores it: ``key``, ``claim`` (the paper's words),
+``measure`` (what the testbed measures), ``unit``, ``value``/``lo``/``hi``/``n`` (and ``p``
+for a paired difference) of the deciding number, ``criterion``, ``verdict``, ``shown``
+(the sentence of the report's table) and ``details`` (the numbers beside it).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import shutil
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
-import generate_docs  # beside this script
-
-import rover_sim  # noqa: F401  (first: it sets the environment mujoco and numpy read on import)
-
-# isort: split
-
-import mujoco
 import numpy as np
 
 from rover_sim.analysis import claims
 from rover_sim.analysis.stats import Interval, median_ci, paired_difference
-from rover_sim.cli import _cores
-from rover_sim.scene import arena, scenario, scenario_file
-from rover_sim.scene.geometry import read_geometry
+from rover_sim.scene import scenario_file
+from rover_sim.scene.geometry import rover_geometry
+from rover_sim.scene.scenario import Scenario
 from rover_sim.sim import provenance
-from rover_sim.studies import compare, figures, outputs, sweep
-from smac.geometry import RoverGeometry
 
-ROOT = Path(__file__).resolve().parents[1]
-# Every shipped scenario: the paper's seven and those beyond it (one-sided, heightmap).
-SCENARIOS = scenario_file.shipped_names()
-CONTROLLERS = ["fixed", "smac", "oracle"]
+# The paper's sand scenarios (the no-gain claim's; the one-sided stones are beyond it).
 SAND = ["step_sand", "hill_sand", "stones_sand", "step_slack_sand"]
 # The step scenarios the claims are measured on: the paper's indoor step, its brick on
 # sand (up and down) and the brick step on slack sand.
@@ -61,37 +34,6 @@ MIN_PAIRS = 6
 # A dig-in: the sinkage grows at the face by at least this more than the flat's largest
 # excursion, m (a tenth of the 11 to 18 mm the wheels sink on the flat).
 DIG_IN = 0.001
-
-
-def geometry_of(scn: scenario.Scenario) -> RoverGeometry:
-    """The side-plane geometry of the scenario's rover, from its compiled model."""
-    rover = arena.load_rover(scn.rover)
-    return read_geometry(mujoco.MjModel.from_xml_string(rover.to_xml_string(), rover.get_assets()))
-
-
-def measure_runs(result: sweep.StudyResult) -> tuple[dict[str, list[dict]], list[int]]:
-    """Per claims scenario, every kept SMAC run's :func:`claims.measure` (with its seed);
-    the seeds measured. Runs without a log (failed, or rows from a study that kept no
-    folder) are left out, with a line saying so."""
-    per_run: dict[str, list[dict]] = {}
-    seeds, missing = set(), []
-    geometries: dict[str, RoverGeometry] = {}
-    for job in result.jobs:
-        folder = result.out / job.folder if job.folder else None
-        if folder is None or not (folder / "log.npz").is_file():
-            missing.append(f"{job.scenario} seed {job.seed}")
-            continue
-        scn = scenario_file.load(folder / "scenario.toml")
-        if job.scenario not in geometries:
-            geometries[job.scenario] = geometry_of(scn)
-        log = outputs.read_log(folder)
-        step = claims.Step.from_ground(log["ground"])
-        numbers = claims.measure(log, step, geometries[job.scenario], scn.rover.speed)
-        per_run.setdefault(job.scenario, []).append(numbers | {"seed": job.seed})
-        seeds.add(job.seed)
-    if missing:
-        print(f"claims: no log for {len(missing)} SMAC runs ({', '.join(missing)}); left out")
-    return per_run, sorted(seeds)
 
 
 def column(runs: Sequence[dict], key: str | Callable[[dict], float]) -> np.ndarray:
@@ -437,10 +379,11 @@ def claim_no_gain_on_sand(diffs: dict) -> dict | None:
     )
 
 
-def claim_cpu(names: Sequence[str], seed: int) -> dict:
+def claim_cpu(runs: Sequence[Scenario]) -> dict:
+    """Timed here, in this process: one SMAC run of each of ``runs`` (resolved scenarios)."""
+    names, seed = [run.name for run in runs], runs[0].seed
     per_step, periods = [], []
-    for name in names:
-        scn = scenario_file.load(name, ["controller.type=smac", f"seed={seed}"])
+    for scn in runs:
         times = claims.control_step_times(scn)
         per_step.append(times)
         periods.append(np.full(len(times), scn.control_dt))
@@ -473,12 +416,14 @@ def claim_cpu(names: Sequence[str], seed: int) -> dict:
     )
 
 
-def all_claims(per: dict[str, list[dict]], diffs: dict, seed: int) -> list[dict]:
-    """Every claim whose scenarios ran (a reduced run leaves some out)."""
+def all_claims(per: dict[str, list[dict]], diffs: dict, timed: Sequence[Scenario]) -> list[dict]:
+    """Every claim whose scenarios ran (a reduced study leaves some out): ``per`` maps a
+    claims scenario to its runs' measurements, ``diffs`` is :func:`compare.aggregate`'s
+    paired differences, ``timed`` the resolved SMAC runs whose CPU time is measured."""
     out = []
     if "step_carpet" in per:
         carpet = per["step_carpet"]
-        geom = geometry_of(scenario_file.load("step_carpet"))
+        geom = rover_geometry(scenario_file.load("step_carpet").rover)
         out += [
             claim_flatter_slope(carpet),
             claim_decelerations(
@@ -511,156 +456,6 @@ def all_claims(per: dict[str, list[dict]], diffs: dict, seed: int) -> list[dict]
     gain = claim_no_gain_on_sand(diffs)
     if gain is not None:
         out.append(gain)
-    if per:
-        out.append(claim_cpu([n for n in CLAIM_SCENARIOS if n in per], seed))
+    if timed:
+        out.append(claim_cpu(timed))
     return out
-
-
-def write_results(
-    results: Path, verdicts: list[dict], seeds: list[int], per: dict, summaries: list[dict]
-) -> None:
-    """Into ``results``: claims.json, the verdicts, the seeds, and every run's numbers
-    (:func:`claims.measure`, null where undefined) by scenario, from which the verdicts were
-    taken; reproduction_summaries.json, every run's summary, one a line, so that a rerun's
-    diff shows which runs changed."""
-
-    def finite(run: dict) -> dict:
-        return {k: v if math.isfinite(v) else None for k, v in run.items()}
-
-    data = {
-        "generated_by": "scripts/reproduce_paper.py",
-        "seeds": seeds,
-        "claims": verdicts,
-        "runs": {name: [finite(run) for run in runs] for name, runs in per.items()},
-    }
-    results.mkdir(parents=True, exist_ok=True)
-    outputs.write_atomic(results / "claims.json", (json.dumps(data, indent=1) + "\n").encode())
-    lines = ",\n".join(json.dumps(s, sort_keys=True) for s in summaries)
-    outputs.write_atomic(results / "reproduction_summaries.json", f"[\n{lines}\n]\n".encode())
-
-
-# What the ground-truth rounds changed in the conclusions, and why. Kept by hand, without
-# figures: the numbers are in the generated tables below.
-CHANGED = """
-## What changed since the first round, and why
-
-- **Slip is measured from the absolute wheel rate** (encoder minus the mount's pitch rate,
-  checked against MuJoCo's body angular velocities and against the wheels' contact-point
-  velocities). The first round counted every bogie tilt as slip.
-- **The wheel drives are PI loops** (the first round's P-only servos sagged under load).
-  With speed held, a fixed-speed rover's wheels fight each other wherever their paths
-  differ in length, so the smooth-terrain result reversed: SMAC now cuts slip there.
-- **The rover is the parallel-bogie linkage** (issue 17), its wheels collide as cylinders
-  of their width (issue 13), and every controller holds the heading.
-- **Sand is a terramechanics soil** (Bekker / Wong-Reece, SPEC 8) instead of soft contact,
-  with lower brick steps (4 cm on sand, 3 cm on slack sand: no controller climbs 5 and
-  4 cm).
-- **The claims are judged over every seed and both sides** (issue 21), each from its own
-  curve's baseline: the sand lag from each height curve's own pre-obstacle level (the
-  wheels start sunk on sand; the first rounds compared absolute heights and read the
-  offset as an early estimate), the dent against the profile's own noise on the flat
-  (not a fixed 2 mm), the decelerations against the kinematically needed rates (SMAC's
-  rule on the true path) instead of the rates the rover's motion implied. New: the sand
-  decelerations, the dig-in, the down-step peak (step_sand's brick now has its far edge),
-  the lag pattern between the climbs, and the CPU time per control step.
-- **Beyond the paper**: the one-sided step (`step_left_carpet`), the one-sided stones
-  (`stones_sand_asym`) and a heightmap (`heightmap_demo`) run in the same comparison.
-"""
-
-
-def write_report(
-    docs: Path, seeds: list[int], names: Sequence[str], controllers: Sequence[str]
-) -> None:
-    """REPRODUCTION.md in ``docs``: its tables are generated blocks, filled from the results
-    files in ``docs/results`` (:func:`write_results`)."""
-    seed_text = f"{len(seeds)} seeds ({seeds[0]} to {seeds[-1]})" if seeds else "no seeds"
-    lines = [
-        "# Reproduction of the paper's results (section 3.4)",
-        "",
-        "Written by `scripts/reproduce_paper.py` (the verdicts also in "
-        "`results/claims.json`); rerun it to regenerate this page. The scenarios "
-        f"({', '.join(names)}) ran with the {', '.join(controllers)} controllers. The claims "
-        f"are measured on the SMAC runs of {', '.join(CLAIM_SCENARIOS)} over {seed_text}, "
-        "both sides, each against the criterion stated beside it; intervals are 95 % "
-        "bootstrap intervals of the median over seeds (paired differences: with the "
-        "Wilcoxon signed-rank p). Ground truth is the simulator's.",
-        "",
-        BLOCK.format("reproduction_claims"),
-    ]
-    lines += ["", CHANGED.strip(), "", "## Comparison over all scenarios", ""]
-    lines += [BLOCK.format("reproduction_comparison"), ""]
-    lines += [
-        "## SMAC's gain against the wheel drives' stiffness",
-        "",
-        "The paper gives no motor model, and with stiff speed loops a fixed-speed rover's "
-        "wheels fight each other wherever their paths differ, so SMAC's gain depends on the "
-        "drive (models/crabli/README.md, `[rover.drive]`). `studies/drive_stiffness.toml` "
-        "scales the speed loop's gains (its bandwidth) and sets the current limit on the "
-        "carpet step:",
-        "",
-        BLOCK.format("drive_stiffness"),
-        "",
-        "![SMAC's reduction against the drive's bandwidth](figures/drive_stiffness.png)",
-        "",
-        "## Figures (every seed's headline figures, then the first seed's run)",
-        "",
-    ]
-    for name in names:
-        lines += [f"### {name}", ""]
-        for fig in (
-            "seeds.png",
-            "fig5_profile.png",
-            "fig6_front_wheel.png",
-            "fig7_wheel_speeds.png",
-            "slip_velocity.png",
-        ):
-            lines.append(f"![{name} {fig}](figures/{name}/{fig})")
-        if name == "step_carpet":
-            lines.append("![step_carpet beliefs](figures/step_carpet/fig3_beliefs.png)")
-        lines.append("")
-    text, _ = generate_docs.fill("\n".join(lines) + "\n", docs.parent, "REPRODUCTION.md")
-    (docs / "REPRODUCTION.md").write_text(text)
-
-
-BLOCK = "<!-- generated: {} -->\n<!-- /generated -->"
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--jobs", type=int, default=_cores())
-    parser.add_argument("--out", default=str(ROOT / "out" / "reproduction"))
-    parser.add_argument("--scenarios", nargs="+", default=SCENARIOS, metavar="NAME")
-    parser.add_argument("--controllers", nargs="+", default=CONTROLLERS, metavar="NAME")
-    parser.add_argument("--docs", default=str(ROOT / "docs"), help="where the report goes")
-    args = parser.parse_args()
-    out, docs = Path(args.out), Path(args.docs)
-    names = list(args.scenarios)
-    # The claims' SMAC runs first, every seed kept; the comparison then finds their rows
-    # (the same resolved runs) and runs only the rest.
-    claim_names = [n for n in CLAIM_SCENARIOS if n in names]
-    per, seeds = {}, []
-    if claim_names and "smac" in args.controllers:
-        kept = sweep.Study(tuple(claim_names), ("smac",), args.seeds, keep="all", source="claims")
-        per, seeds = measure_runs(sweep.run_study(sweep.check_study(kept), out, jobs=args.jobs))
-    study = compare.study(names, args.controllers, args.seeds)
-    result = sweep.run_study(study, out, jobs=args.jobs)
-    summaries = result.summaries()
-    _, diffs = compare.aggregate(summaries)
-    compare.write_tables(summaries, out)
-
-    figure_dir = docs / "figures"
-    for name in names:  # only this report's folders: docs/figures holds others' too
-        if (figure_dir / name).exists():
-            shutil.rmtree(figure_dir / name)
-    figures.run_figures(result, figure_dir, belief_times={"step_carpet": [5.0, 7.5, 12.0, 17.0]})
-    verdicts = all_claims(per, diffs, seeds[0] if seeds else 0)
-    write_results(docs / "results", verdicts, seeds, per, summaries)
-    write_report(docs, seeds, names, args.controllers)
-    for v in verdicts:
-        print(f"{v['key']}: {v['verdict']} -- {v['shown']}")
-    print(f"wrote {docs / 'REPRODUCTION.md'}, {docs / 'results' / 'claims.json'} and {figure_dir}")
-
-
-if __name__ == "__main__":
-    main()
