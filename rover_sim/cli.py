@@ -297,7 +297,11 @@ def _sweep_outputs(args: argparse.Namespace, study, result) -> int:
 
         # Grid figures (<scenario>/<key>.png) sit beside the run figures' point folders.
         drawn = (
-            figures.run_figures(result, out / "figures")
+            figures.run_figures(
+                result,
+                out / "figures",
+                dict(study.belief_times) if study.belief_times is not None else None,
+            )
             + figures.grid_figures(result, out / "figures")
             + figures.sweep_figures(result, out / "figures")
         )

@@ -76,6 +76,8 @@ def test_a_variant_restricted_to_scenarios_runs_only_there(tmp_path):
         ('sensing = ["smac_gs"]', 'sensing = ["smac_gs"]\nbogus = 1', "slip_sensing.bogus: unk"),
         ("[report.reproduction]", "[report.reproductio]", "report.reproductio: unknown section"),
         ('plain = "smac"', 'plain = "oracle"', "'oracle' is not among controllers"),
+        ("seeds = 2", 'seeds = 2\nbelief_times = { step_sand = ["5"] }', "belief_times: expected"),
+        ("keep_every_seed = {", "keep_every_seed = { bogus = 1, ", "keep_every_seed: expected"),
     ],
 )
 def test_a_bad_variant_or_section_is_one_line_and_exit_2(tmp_path, capsys, old, new, fragment):

@@ -184,7 +184,7 @@ def test_rows_of_another_code_version_are_flagged(reference, study_file, tmp_pat
         (STUDY.replace('"terrain.height"', "seed"), "vary it with seeds"),
         (STUDY.replace("seeds = 2", "seeds = [1, 1]"), "seeds: expected distinct seeds"),
         (STUDY.replace("seeds = 2", "seeds = 0"), "seeds: expected a count"),
-        (STUDY.replace('"smac"', '"pid"'), "controllers: expected distinct names"),
+        (STUDY.replace('"smac"', '"pid"'), "controllers: 'pid' is neither a controller type"),
         (STUDY.replace("seeds = 2", "keep = 'some'"), "keep: expected one of"),
         (STUDY.replace("seeds = 2", "seed = 2"), "seed: unknown key"),
         (STUDY.replace('["step_carpet"]', '["nowhere"]'), "no such scenario"),

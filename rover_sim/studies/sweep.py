@@ -63,7 +63,9 @@ class Study:
     ``overrides`` (``--set``) apply to every run, before the grid. ``controllers`` name
     types or ``variants``; ``keep_every_seed`` = (scenario names, controller names) whose
     runs keep every seed's folder whatever ``keep`` says; ``report`` = (section name,
-    its settings) pairs for :mod:`rover_sim.studies.sections`."""
+    its settings) pairs for :mod:`rover_sim.studies.sections`; ``belief_times``: scenario
+    name -> the times (s) of figure 3 with ``--plot``, only for those named (None: every
+    scenario, at evenly spread times)."""
 
     scenarios: tuple[str, ...]
     controllers: tuple[str, ...]
@@ -76,6 +78,7 @@ class Study:
     variants: tuple[variant_table.Variant, ...] = ()
     keep_every_seed: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
     report: tuple[tuple[str, dict], ...] = ()
+    belief_times: tuple[tuple[str, tuple[float, ...]], ...] | None = None
 
     @property
     def grid_keys(self) -> tuple[str, ...]:
@@ -148,11 +151,18 @@ def check_study(study: Study) -> Study:
     count *= seeds if isinstance(seeds, int) else len(seeds)
     if count > MAX_RUNS:
         raise StudyError(f"{where}: {count} runs; at most {MAX_RUNS} in one study")
-    return dataclasses.replace(study, controllers=controllers, seeds=seeds, grid=tuple(grid))
+    every = tuple(tuple(names) for names in study.keep_every_seed)
+    return dataclasses.replace(
+        study, controllers=controllers, seeds=seeds, grid=tuple(grid), keep_every_seed=every
+    )
 
 
 STUDY_KEYS = ("scenarios", "controllers", "seeds", "keep", "video", "grid")
-STUDY_KEYS += ("keep_every_seed", "variants", "report")
+STUDY_KEYS += ("keep_every_seed", "variants", "report", "belief_times")
+
+
+def _seconds(t: Any) -> bool:
+    return isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0
 
 
 def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
@@ -173,6 +183,12 @@ def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
     every = raw.get("keep_every_seed", {})
     if not isinstance(every, dict) or set(every) - {"scenarios", "controllers"}:
         raise StudyError(f"{path}: keep_every_seed: expected a table of scenarios and controllers")
+    beliefs = raw.get("belief_times")
+    if beliefs is not None:
+        times = lambda v: isinstance(v, list) and all(_seconds(t) for t in v)  # noqa: E731
+        if not isinstance(beliefs, dict) or not all(times(v) for v in beliefs.values()):
+            raise StudyError(f"{path}: belief_times: expected scenario names -> arrays of s")
+        beliefs = tuple((k, tuple(float(t) for t in v)) for k, v in beliefs.items())
     report = raw.get("report", {})
     if not isinstance(report, dict) or not all(isinstance(v, dict) for v in report.values()):
         raise StudyError(f"{path}: report: expected a table of section tables")
@@ -196,6 +212,7 @@ def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
             variants=variant_table.parse(raw.get("variants", {}), str(path)),
             keep_every_seed=(every.get("scenarios", ()), every.get("controllers", ())),
             report=tuple(report.items()),
+            belief_times=beliefs,
         )
     )
 
