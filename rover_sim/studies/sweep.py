@@ -7,9 +7,14 @@ A study file (TOML)::
     controllers = ["fixed", "smac", "oracle"]    # the first is the tables' baseline
     seeds = 5                                     # or a list: [0, 1, 2]
     keep = "first_seed"                           # run folders kept: first_seed | all | none
+    keep_every_seed = { scenarios = ["step_carpet"], controllers = ["smac"] }  # and these
     video = false                                 # kept runs also render and track video
     [grid]                                        # dotted scenario keys -> values
     "terrain.height" = [0.04, 0.06, 0.08]
+    [variants.smac_gs]                            # a named controller variant (variants.py)
+    controller = "smac"
+    set = { "sensors.ground_speed" = true }
+    [report.reproduction]                         # a report section and its settings
     [search]                                      # optional: one key bisected per line
     key = "ground.friction"                       #   (rover_sim.studies.search)
     low = 0.05
@@ -31,7 +36,6 @@ import dataclasses
 import fcntl
 import hashlib
 import itertools
-import json
 import math
 import tempfile
 import tomllib
@@ -45,6 +49,7 @@ from rover_sim.scene import model_checks, scenario, scenario_file, terrain, toml
 from rover_sim.sim import provenance
 from rover_sim.sim.progress import bar as progress_bar
 from rover_sim.studies import executors, interrupts, outputs, search
+from rover_sim.studies import variants as variant_table
 from rover_sim.studies.search import Found, Pending, Search, decide
 
 # StudyError lives with the store, which raises it too; the rest import it from here.
@@ -63,7 +68,12 @@ SEEDS = scenario.TOP_LIMITS["seed"]
 @dataclass(frozen=True)
 class Study:
     """What to run. ``grid`` maps dotted scenario keys to the values to try, in order;
-    ``overrides`` (``--set``) apply to every run, before the grid."""
+    ``overrides`` (``--set``) apply to every run, before the grid. ``controllers`` name
+    types or ``variants``; ``keep_every_seed`` = (scenario names, controller names) whose
+    runs keep every seed's folder whatever ``keep`` says; ``report`` = (section name,
+    its settings) pairs for :mod:`rover_sim.studies.sections`; ``belief_times``: scenario
+    name -> the times (s) of figure 3 with ``--plot``, only for those named (None: every
+    scenario, at evenly spread times)."""
 
     scenarios: tuple[str, ...]
     controllers: tuple[str, ...]
@@ -74,17 +84,14 @@ class Study:
     overrides: tuple[str, ...] = ()
     source: str = "<study>"
     search: Search | None = None  # [search]: one key bisected per line (studies.search)
+    variants: tuple[variant_table.Variant, ...] = ()
+    keep_every_seed: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
+    report: tuple[tuple[str, dict], ...] = ()
+    belief_times: tuple[tuple[str, tuple[float, ...]], ...] | None = None
 
     @property
     def grid_keys(self) -> tuple[str, ...]:
         return tuple(k for k, _ in self.grid)
-
-
-def _literal(value: Any) -> str:
-    """A grid value as the TOML text of a ``--set`` override."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return json.dumps(value) if isinstance(value, str) else repr(value)
 
 
 def check_study(study: Study) -> Study:
@@ -105,10 +112,12 @@ def check_study(study: Study) -> Study:
 
     strings("scenarios", study.scenarios)
     controllers = strings("controllers", study.controllers)
-    unknown = [c for c in controllers if not scenario.is_controller_type(c)]
-    if unknown or len(set(controllers)) < len(controllers):
-        shipped = ", ".join(scenario.SHIPPED_CONTROLLERS)
-        fail("controllers", f"distinct names among {shipped} or MODULE:FACTORY", list(controllers))
+    if len(set(controllers)) < len(controllers):
+        fail("controllers", "distinct names", list(controllers))
+    variant_table.check(controllers, study.variants, where)
+    for key, names in zip(("scenarios", "controllers"), study.keep_every_seed, strict=True):
+        if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+            fail(f"keep_every_seed.{key}", "an array of names", names)
     seeds = study.seeds
     if isinstance(seeds, int) and not isinstance(seeds, bool):
         if not 1 <= seeds <= 10_000:
@@ -157,10 +166,18 @@ def check_study(study: Study) -> Study:
     count *= seeds if isinstance(seeds, int) else len(seeds)
     if count > MAX_RUNS:
         raise StudyError(f"{where}: {count} runs; at most {MAX_RUNS} in one study")
-    return dataclasses.replace(study, controllers=controllers, seeds=seeds, grid=tuple(grid))
+    every = tuple(tuple(names) for names in study.keep_every_seed)
+    return dataclasses.replace(
+        study, controllers=controllers, seeds=seeds, grid=tuple(grid), keep_every_seed=every
+    )
 
 
 STUDY_KEYS = ("scenarios", "controllers", "seeds", "keep", "video", "grid", "search")
+STUDY_KEYS += ("keep_every_seed", "variants", "report", "belief_times")
+
+
+def _seconds(t: Any) -> bool:
+    return isinstance(t, (int, float)) and not isinstance(t, bool) and t >= 0
 
 
 def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
@@ -185,6 +202,25 @@ def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
             str(path.parent / s) if isinstance(s, str) and s.endswith(".toml") else s
             for s in scenarios
         ]
+    every = raw.get("keep_every_seed", {})
+    if not isinstance(every, dict) or set(every) - {"scenarios", "controllers"}:
+        raise StudyError(f"{path}: keep_every_seed: expected a table of scenarios and controllers")
+    beliefs = raw.get("belief_times")
+    if beliefs is not None:
+        times = lambda v: isinstance(v, list) and all(_seconds(t) for t in v)  # noqa: E731
+        if not isinstance(beliefs, dict) or not all(times(v) for v in beliefs.values()):
+            raise StudyError(f"{path}: belief_times: expected scenario names -> arrays of s")
+        beliefs = tuple((k, tuple(float(t) for t in v)) for k, v in beliefs.items())
+    report = raw.get("report", {})
+    if not isinstance(report, dict) or not all(isinstance(v, dict) for v in report.values()):
+        raise StudyError(f"{path}: report: expected a table of section tables")
+    # Scenario paths are relative to the study file, as a reader of the file expects.
+    scenarios = raw["scenarios"]
+    if isinstance(scenarios, list):
+        scenarios = [
+            str(path.parent / s) if isinstance(s, str) and s.endswith(".toml") else s
+            for s in scenarios
+        ]
     return check_study(
         Study(
             scenarios=scenarios,
@@ -196,6 +232,10 @@ def load_study(path: str | Path, overrides: Sequence[str] = ()) -> Study:
             overrides=tuple(overrides),
             source=str(path),
             search=search.from_table(raw["search"], str(path)) if "search" in raw else None,
+            variants=variant_table.parse(raw.get("variants", {}), str(path)),
+            keep_every_seed=(every.get("scenarios", ()), every.get("controllers", ())),
+            report=tuple(report.items()),
+            belief_times=beliefs,
         )
     )
 
@@ -297,13 +337,21 @@ def _lines(study: Study) -> Iterator[Line]:
                 "tables and run folders are keyed by name, so give each a distinct name"
             )
         files[scn_name] = path
+    for variant in study.variants:
+        strays = [s for s in variant.scenarios if s not in files]
+        if strays:
+            raise StudyError(
+                f"{study.source}: variants.{variant.name}: scenarios: {strays[0]!r} is not a "
+                f"scenario of the study ({', '.join(files)})"
+            )
     keys = study.grid_keys
     # check_study counted the runs; the points are made one at a time, never as a list.
     points = itertools.product(*(values for _, values in study.grid))
     for (name, path), values in itertools.product(files.items(), points):
         point = tuple(zip(keys, values, strict=True))
         for controller in study.controllers:
-            yield Line(path, name, point, controller)
+            if variant_table.resolve(controller, study.variants).runs_on(name):
+                yield Line(path, name, point, controller)
 
 
 def plan_lines(study: Study) -> list[Line]:
@@ -325,12 +373,21 @@ def line_jobs(
     from rover_sim.sim.controllers import check_controller
 
     path, controller = line.path, line.controller
+    variant = variant_table.resolve(controller, study.variants)
     point = line.point + (() if value is None else ((study.search.key, value),))
-    grid_overrides = [f"{k}={_literal(v)}" for k, v in point]
+    grid_overrides = [f"{k}={variant_table.literal(v)}" for k, v in point]
     where = f"{study.source}: {path.name} [{','.join(grid_overrides)}]" if point else None
+    if variant.overrides:
+        where = f"{where or study.source}: variants.{controller}"
     try:
         base = scenario_file.load(
-            path, [*study.overrides, *grid_overrides, f"controller.type={controller}"]
+            path,
+            [
+                *study.overrides,
+                *variant.overrides,
+                *grid_overrides,
+                f"controller.type={variant.controller}",
+            ],
         )
         check_controller(base)
     except scenario.ScenarioError as err:
@@ -369,7 +426,8 @@ def line_jobs(
                 f"run as {seen[rid]}; the grid or the seeds repeat a run"
             )
         seen[rid] = f"{job.label} [{controller}, seed {seed}]"
-        if study.keep == "all" or (study.keep == "first_seed" and i == 0):
+        every = line.scenario in study.keep_every_seed[0] and controller in study.keep_every_seed[1]
+        if every or study.keep == "all" or (study.keep == "first_seed" and i == 0):
             folder = f"runs/{job.group_folder}/{controller}_seed{seed}"
             job = dataclasses.replace(job, folder=folder)
         jobs.append(job)
@@ -699,3 +757,99 @@ def _run_search(study, lines, out, store, executor, force, progress, run_timeout
 def _succeeded(row: dict, spec: Search) -> bool:
     """A stored run's outcome for the search: a failed run does not succeed."""
     return row["summary"] is not None and bool(row["summary"].get(spec.criterion))
+
+
+def stored_result(study: Study, out: str | Path) -> StudyResult:
+    """The study's rows already in ``out/results.sqlite``, whatever code version made them,
+    running nothing: to write its tables and report again after a change to them."""
+    if study.search is not None:
+        raise StudyError(f"{study.source}: a search study's tables are written as it runs")
+    planned = plan(study)
+    out = check_dir(out)
+    if not (out / STORE_FILE).is_file():
+        raise StudyError(f"--out {out}: no {STORE_FILE} to read the study's rows from")
+    store = Store(out / STORE_FILE)
+    try:
+        rows = store.rows(j.run_id for j in planned)
+    finally:
+        store.close()
+    return StudyResult(study, out, planned, rows, skipped=len(rows))
+
+
+def _run(study, planned, out, store, executor, force, progress, run_timeout) -> StudyResult:
+    version = provenance.provenance()["code_hash"]
+    done = store.versions()
+    stale = {j.run_id for j in planned if done.get(j.run_id, version) != version}
+    if stale and not force:
+        others = sorted({done[r] for r in stale})
+        raise StudyError(
+            f"--out {out}: {len(stale)} of the study's rows were made by code version "
+            f"{', '.join(others)} (this is {version}); pass --force to run them again, or "
+            "choose another directory"
+        )
+    todo = [
+        dataclasses.replace(j, run_timeout=run_timeout)
+        for j in planned
+        if j.run_id not in done or j.run_id in stale
+    ]
+    for job in todo:  # a planted symlink (runs -> elsewhere) is refused before any run
+        if job.folder is not None:
+            outputs.confine(out / job.folder, out)
+    # Longest first: the last runs to end are short ones, so no worker idles long at the end.
+    todo.sort(key=lambda j: -j.sim_time)
+    result = StudyResult(study, out, planned, skipped=len(planned) - len(todo))
+    try:
+        replies = executor.results(todo)  # local workers start here, before any thread
+        bar = progress_bar(
+            progress,
+            total=len(planned),
+            initial=result.skipped,
+            unit="run",
+            desc="sweep",
+        )
+        with bar:
+            bar.set_postfix(failed=0, skipped=result.skipped)
+            for job, reply in replies:
+                with interrupts.deferred():  # a finished run is written whole
+                    _record(out, store, job, reply, result)
+                interrupts.check()  # a signal whose exception some code swallowed
+                bar.update()
+                bar.set_postfix(failed=result.failed, skipped=result.skipped)
+        result.rows = store.rows(j.run_id for j in planned)
+    except interrupts.Interrupted as err:
+        left = len(todo) - result.ran
+        err.kept = f"kept the {result.ran} runs finished before it ({len(store.versions())} rows "
+        err.kept += f"in {out / STORE_FILE}); " + (
+            f"run the same command again to finish the other {left}"
+            if left
+            else "every run has its row; run the same command again for the tables"
+        )
+        raise
+    return result
+
+
+def _record(out: Path, store: Store, job: Job, reply, result: StudyResult) -> None:
+    if isinstance(reply, executors.Crash):
+        result.crashed.append((job, reply.message))
+        result.failed += 1
+        return
+    if job.folder is not None:
+        _write_folder(out, job, reply)
+    row = {
+        "run_id": job.run_id,
+        "scenario": job.scenario,
+        "controller": job.controller,
+        "seed": job.seed,
+        "status": reply.status,
+        "error": reply.error,
+        # The worker's code hash: the code that computed the row, not the dispatcher's.
+        "code_version": reply.provenance["code_hash"],
+        "folder": job.folder,
+        "resolved": job.resolved,
+        **dict(job.point),
+        # Also for a run that failed, which has no summary to carry it.
+        **dict(scalars(reply.provenance, "provenance.")),
+    }
+    store.add(row, reply.summary)
+    result.ran += 1
+    result.failed += reply.status != "ok"
