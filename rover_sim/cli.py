@@ -493,8 +493,28 @@ def _failed_runs(result) -> int:
 def cmd_rig(args: argparse.Namespace) -> int:
     from rover_sim.studies import rig
 
-    args.slips = _numbers(args.slips, "--slips")
-    return rig.main(args)
+    scenario = rig.rig_scenario(args.ground, list(args.set))
+    slips = _numbers(args.slips, "--slips")
+    speed, load, slips = rig.checked_inputs(
+        rig.DEFAULT_SPEED if args.speed is None else args.speed,
+        args.load,
+        rig.DEFAULT_SLIPS if slips is None else tuple(slips),
+    )
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"--out {out}: cannot make the directory ({err.strerror})") from None
+    result = rig.run(scenario, speed=speed, load=load, slips=slips)
+    paths = rig.write(result, out)
+    for row in result.rows:
+        flag = "" if row["steady"] else "  (not steady)"
+        print(
+            f"slip {row['slip']:.3f}: DP/W {row['dp_over_w']:+.3f}, sinkage "
+            f"{1000 * row['sinkage_m']:.1f} mm, torque {row['torque_Nm']:.3f} N*m{flag}"
+        )
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0 if all(row["steady"] for row in result.rows) else 1
 
 
 def version() -> str:

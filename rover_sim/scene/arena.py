@@ -183,18 +183,13 @@ def _strips(
 def add_surface(
     arena: mjcf.RootElement,
     scenario: Scenario,
-    track: Track | None,
+    track: Track,
     wheels: tuple[str, ...] = tuple(names.scoped(w) for w in names.WHEEL_JOINTS),
-    ground: np.ndarray | None = None,
 ) -> None:
-    """The ground's prisms and hfields: the ``track``'s, or ``ground``, one polyline across
-    the whole width (then ``track`` is None). Rigid segments are world geoms; soil segments go
-    in a static body ``soil`` whose contacts with the ``wheels`` bodies are excluded (the
-    wheel–soil model acts there instead), while the chassis still meets them."""
-    w = TRACK_HALF_WIDTH
-    strips = (
-        _strips(scenario, track) if ground is None else [("", scenario.terrain, (-w, w), ground)]
-    )
+    """The ground's prisms and hfields along the ``track``. Rigid segments are world geoms;
+    soil segments go in a static body ``soil`` whose contacts with the ``wheels`` bodies are
+    excluded (the wheel–soil model acts there instead), while the chassis still meets them."""
+    strips = _strips(scenario, track)
     lowest = [
         t.heights().min() if isinstance(t, HeightmapTerrain) else g[:, 1].min()
         for _, t, _, g in strips

@@ -20,11 +20,11 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from rover_sim.scene import arena, names, readouts, soil
-from rover_sim.scene.geometry import element_id, read_geometry, tyre_width
-from rover_sim.sim import stepping
+from rover_sim.scene import arena, names, readouts
+from rover_sim.scene.geometry import element_id, read_geometry
+from rover_sim.sim import soil_forces, stepping
 from rover_sim.sim.motors import WheelDrive
-from rover_sim.sim.soil_forces import SoilForces, no_soil, soil_step
+from rover_sim.sim.soil_forces import no_soil, soil_step
 from smac.jit import compiled
 
 _OBJ = mujoco.mjtObj
@@ -227,7 +227,9 @@ class Simulation:
         self.drive = WheelDrive(scenario.rover.drive, m.jnt_dofadr[wheel_joints], self.actuator)
         self._index = {key: self._sensor(n) for key, n in readouts.SCENE_SENSORS.items()}
         self.geometry = read_geometry(m, names.PREFIX)
-        self.soil = self._soil_forces()
+        self.soil = soil_forces.build(
+            scenario, self.grounds, m, self.wheel_body, self.geometry.wheel_radius
+        )
         self._interval = np.zeros((0, m.nsensordata))
         self._sense_time = 0.0
         # Wall time spent stepping the physics (MuJoCo's steps, with the drives and the
@@ -242,22 +244,6 @@ class Simulation:
         # integrated: probes go here (they step the interval in Python: slower).
         self.step_hooks: list = []
         self.reset()
-
-    def _soil_forces(self) -> SoilForces | None:
-        """The wheel-soil model (SPEC section 8) where the ground is soil, else None. One
-        soil model serves the track: the ground's, or the obstacle's if only it is soil."""
-        scn = self.scenario
-        masks = [arena.soil_segments(scn, g) for g in self.grounds]
-        if not any(mask.any() for mask in masks):
-            return None
-        params = scn.ground.surface().soil or scn.ground.obstacle_surface().soil
-        width = tyre_width(self.model, self.wheel_body[0])
-        return SoilForces(
-            soil.WheelSoil(params, self.geometry.wheel_radius, width),
-            [soil.SoilSurface(g, mask) for g, mask in zip(self.grounds, masks)],
-            self.model,
-            self.wheel_body,
-        )
 
     def _id(self, kind: mujoco.mjtObj, name: str) -> int:
         return element_id(self.model, kind, name)

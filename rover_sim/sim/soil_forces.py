@@ -22,6 +22,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from rover_sim.scene import arena
+from rover_sim.scene.geometry import tyre_width
 from rover_sim.scene.soil import EPS_SPEED, SoilSurface, WheelSoil
 from smac.jit import compiled
 
@@ -111,6 +113,27 @@ class SoilForces:
     def apply(self, data) -> None:
         """One physics step's soil wrenches (between ``mj_step1`` and ``mj_step2``)."""
         soil_step(self.views(data), self._state)
+
+
+def build(scenario, grounds: Sequence[np.ndarray], model, body: np.ndarray, radius: float):
+    """The :class:`SoilForces` of a scene where its ground is soil, else None: the wheel
+    bodies ``body`` (left side first) of ``radius`` (m) and the tyre width the model gives
+    them (:func:`~rover_sim.scene.geometry.tyre_width`) on the ``grounds`` polylines (one
+    per side, or one for all), each segment soil where its material has a soil model
+    (:func:`~rover_sim.scene.arena.soil_segments`). One soil model serves the track: the
+    ground's, or the obstacle's if only it is soil. The rover's simulation and the
+    single-wheel rig both build theirs here."""
+    masks = [arena.soil_segments(scenario, g) for g in grounds]
+    if not any(mask.any() for mask in masks):
+        return None
+    params = scenario.ground.surface().soil or scenario.ground.obstacle_surface().soil
+    width = tyre_width(model, body[0])
+    return SoilForces(
+        WheelSoil(params, radius, width),
+        [SoilSurface(g, mask) for g, mask in zip(grounds, masks)],
+        model,
+        body,
+    )
 
 
 def no_soil() -> tuple[tuple, tuple]:

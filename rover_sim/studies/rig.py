@@ -7,8 +7,11 @@ v while the wheel turns at v/(r(1 − s)) for each slip s of a sweep; both are s
 velocity servos, so the drawbar pull is the force the carriage servo holds back and the
 soil's torque is the one the wheel servo delivers (MuJoCo's actuator forces). Each slip is
 held until drawbar pull, torque and sinkage stop changing. The ground is built by the
-scene machinery of a run (``rover_sim.scene.arena``): the wheel's collision cylinder gets no
-contact with the soil, the wheel–soil model of ``rover_sim.scene.soil`` acts every physics step.
+scene machinery of a run: the track's surface (``rover_sim.scene.arena.add_surface``), on
+which the wheel's collision cylinder gets no contact with the soil, and the wheel–soil model
+the rover's simulation builds (``rover_sim.sim.soil_forces.build``), applied every physics
+step. Its loop is its own: its drives are MuJoCo's velocity servos and what it measures is
+their force, where the rover's simulation runs the rover's wheel drives.
 
 Outputs (``--out DIR``): ``rig.csv`` (one row per slip), ``rig.json`` (the resolved soil
 table, wheel radius and width, load, speed), ``rig.png`` (drawbar pull over load and
@@ -17,8 +20,8 @@ sinkage against slip, the rig's steady states over the model's own curve).
 
 from __future__ import annotations
 
-import argparse
 import csv
+import functools
 import io
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,8 +33,8 @@ from dm_control import mjcf
 from rover_sim.scene import arena, materials, names, scenario_file, soil
 from rover_sim.scene.geometry import element_id, tyre_width
 from rover_sim.scene.scenario import RoverConfig, Scenario, ScenarioError
+from rover_sim.sim import soil_forces
 from rover_sim.sim.simulation import SimulationError
-from rover_sim.sim.soil_forces import SoilForces
 from rover_sim.studies import outputs
 
 DEFAULT_SLIPS = tuple(round(0.1 * i, 1) for i in range(10))
@@ -70,6 +73,7 @@ class Wheel:
     mass: float
 
 
+@functools.cache
 def rover_wheel() -> tuple[Wheel, float, float]:
     """The rover's front-left wheel, the rover's weight (N) and gravity (m/s²), from its
     compiled MJCF: the radius of the collision cylinder (the geom named as the wheel), the
@@ -119,19 +123,25 @@ def checked_inputs(
     return float(speed), load, tuple(slips)
 
 
+def rig_track(scn: Scenario, length: float) -> arena.Track:
+    """``length`` m of the scenario's flat ground (from 0.5 m behind the wheel's start),
+    the same under both sides."""
+    ground = scn.terrain.polyline(-0.5, length, seed=scn.seed)
+    return arena.Track((-0.5, length), (ground, ground))
+
+
 def build(
-    scn: Scenario, wheel: Wheel, gravity: float, load: float, length: float
+    scn: Scenario, track: arena.Track, wheel: Wheel, gravity: float, load: float
 ) -> mjcf.RootElement:
-    """The rig's scene: ``length`` m of the scenario's flat ground, the carriage, its
-    vertical slide and the wheel (``load`` N with its hanger), touching the soil."""
+    """The rig's scene: the ``track``'s ground, the carriage, its vertical slide and the
+    wheel (``load`` N with its hanger), touching the soil."""
     root = mjcf.RootElement(model="rig")
     root.compiler.angle = "radian"
     root.option.timestep = scn.sim.timestep
     root.option.gravity = [0, 0, -gravity]  # the rover model's
     root.option.integrator = "implicitfast"  # the servos' gains are taken implicitly
     root.visual.headlight.ambient = [0.4, 0.4, 0.4]
-    ground = scn.terrain.polyline(-0.5, length, seed=scn.seed)
-    arena.add_surface(root, scn, None, wheels=(WHEEL_BODY,), ground=ground)
+    arena.add_surface(root, scn, track, wheels=(WHEEL_BODY,))
     hanger_mass = load / gravity - wheel.mass
     carriage = root.worldbody.add("body", name="carriage", pos=[0, 0, wheel.radius])
     carriage.add("joint", name="carriage", type="slide", axis=[1, 0, 0])
@@ -207,12 +217,12 @@ def run(
     """Sweep the slips on the scenario's soil; one steady state per slip."""
     speed, load, slips = checked_inputs(speed, load, slips)
     wheel, _, gravity = rover_wheel()
-    params = scn.ground.surface().soil
     dt = scn.sim.timestep
     window = max(WINDOW_TRAVEL / speed, 0.25)  # s
     hold_max = STEADY_WINDOWS[1] * window
     length = speed * (SETTLE_TIME + len(slips) * hold_max) + 1.0
-    root = build(scn, wheel, gravity, load, length)
+    track = rig_track(scn, length)
+    root = build(scn, track, wheel, gravity, load)
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
     data = mujoco.MjData(model)
     body = element_id(model, mujoco.mjtObj.mjOBJ_BODY, WHEEL_BODY)
@@ -220,13 +230,8 @@ def run(
     spin = element_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "spin")
     x_dof = model.jnt_dofadr[element_id(model, mujoco.mjtObj.mjOBJ_JOINT, "carriage")]
     w_dof = model.jnt_dofadr[element_id(model, mujoco.mjtObj.mjOBJ_JOINT, "spin")]
-    ground = scn.terrain.polyline(-0.5, length, seed=scn.seed)
-    forces = SoilForces(
-        soil.WheelSoil(params, wheel.radius, wheel.width),
-        [soil.SoilSurface(ground, arena.soil_segments(scn, ground))],
-        model,
-        np.array([body]),
-    )
+    forces = soil_forces.build(scn, track.grounds[:1], model, np.array([body]), wheel.radius)
+    params = forces.wheels.params
     r = wheel.radius
     warnings = data.warning.number.copy()
 
@@ -357,28 +362,3 @@ def _figure(result: RigResult) -> bytes:
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
-
-
-def main(args: argparse.Namespace) -> int:
-    """``rover-sim rig``: bad input raises ScenarioError (exit 2) before anything runs."""
-    scn = rig_scenario(args.ground, list(args.set))
-    speed, load, slips = checked_inputs(
-        DEFAULT_SPEED if args.speed is None else args.speed,
-        args.load,
-        DEFAULT_SLIPS if args.slips is None else tuple(args.slips),
-    )
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ScenarioError(f"--out {out}: cannot make the directory ({err.strerror})") from None
-    result = run(scn, speed=speed, load=load, slips=slips)
-    paths = write(result, out)
-    for row in result.rows:
-        flag = "" if row["steady"] else "  (not steady)"
-        print(
-            f"slip {row['slip']:.3f}: DP/W {row['dp_over_w']:+.3f}, sinkage "
-            f"{1000 * row['sinkage_m']:.1f} mm, torque {row['torque_Nm']:.3f} N*m{flag}"
-        )
-    print("wrote " + ", ".join(str(p) for p in paths))
-    return 0 if all(r["steady"] for r in result.rows) else 1
