@@ -2,10 +2,11 @@
 it as ``log_schema.json`` (SPEC section 7's keys and the extra ones), so that a reader
 needs neither this code nor its docstrings. Axis names: ``time`` (one row per control
 instant), ``wheel`` (SPEC's wheel order), ``side`` (left, right), ``bogie`` (left, right,
-rear), ``xz`` (x, z), ``xz_pitch`` (x, z, pitch), ``rpy`` (roll, pitch, yaw), ``point``
-(a polyline's points), ``grid`` (the profile grid), ``snapshot`` (belief snapshots,
-``belief_t``), ``cell`` (belief cells), ``qpos`` (MuJoCo's generalized coordinates, named
-in ``qpos_names``), ``frame`` (tracked video frames)."""
+rear), ``xz`` (x, z), ``xz_pitch`` (x, z, pitch), ``rpy`` (roll, pitch, yaw), ``xyz`` and
+``wxyz`` (a world vector's and a quaternion's components), ``point`` (a polyline's
+points), ``grid`` (the profile grid), ``snapshot`` (belief snapshots, ``belief_t``),
+``cell`` (belief cells), ``qpos`` (MuJoCo's generalized coordinates, named in
+``qpos_names``), ``frame`` (tracked video frames)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from collections.abc import Mapping, Sequence
 import mujoco
 import numpy as np
 
+from rover_sim.scene import readouts
 from smac.measurement import SIDES, WHEELS
 
 T, W = "time", "wheel"
@@ -64,6 +66,8 @@ SCHEMA: dict[str, tuple[str, tuple[str, ...]]] = {
     "wheel_center_tracked": ("m", ("frame", W, "xz")),
     "tracking_status": ("", ("frame", W)),
 }
+# The readout table's logged ground truth (its ``log`` keys), instant arrays.
+SCHEMA |= {t.log: (t.unit, (T, *t.axes)) for t in readouts.TRUTH.values() if t.log}
 LABELS = {
     W: list(WHEELS),
     "side": list(SIDES),
@@ -71,6 +75,8 @@ LABELS = {
     "xz": ["x", "z"],
     "xz_pitch": ["x", "z", "pitch"],
     "rpy": ["roll", "pitch", "yaw"],
+    "xyz": ["x", "y", "z"],
+    "wxyz": ["w", "x", "y", "z"],
 }
 _QPOS = {
     int(mujoco.mjtJoint.mjJNT_FREE): (".x", ".y", ".z", ".qw", ".qx", ".qy", ".qz"),

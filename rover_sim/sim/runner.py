@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rover_sim.scene import scenario_file
+from rover_sim.scene import readouts, scenario_file
 from rover_sim.scene.scenario import SNAPSHOT_DT, Scenario
 from rover_sim.scene.terrain import SidePaths, WheelCenterPath
 from rover_sim.sim import log_schema, metrics, provenance
@@ -179,6 +179,7 @@ class Log:
             "meas_ground_speed": self.ground_speed[:, 0],
             "meas_ground_quality": self.ground_speed[:, 1],
             "qpos": self.qpos,
+            **{t.log: r.truth(key) for key, t in readouts.TRUTH.items() if t.log},
         }
 
 

@@ -111,6 +111,8 @@ class Readouts:
         body projected on its axle.
       chassis: (3,) true chassis (x, z, pitch), m and rad.
       chassis_rpy: (3,) true chassis roll, pitch, yaw (:func:`rpy_from_quat`), rad.
+
+    Every ground-truth readout of the table is also there as it is: :meth:`truth`.
     """
 
     def __init__(self, sensordata: np.ndarray, index: dict[str, np.ndarray]):
@@ -119,8 +121,12 @@ class Readouts:
     def _read(self, key: str) -> np.ndarray:
         return self._sd[..., self._index[key]]
 
-    def _per_wheel(self, key: str) -> np.ndarray:  # (..., 6, 3)
-        return self._read(key).reshape(*self._sd.shape[:-1], 6, 3)
+    def truth(self, key: str) -> np.ndarray:
+        """The ground-truth readout ``key`` of ``readouts.TRUTH`` as MuJoCo evaluates it:
+        (..., components) for one body, (..., bodies, components) for more."""
+        values = self._read(key)
+        n = len(readouts.TRUTH[key].bodies)
+        return values if n == 1 else values.reshape(*values.shape[:-1], n, -1)
 
     @cached_property
     def _imu_rpy(self) -> np.ndarray:
@@ -156,15 +162,15 @@ class Readouts:
 
     @cached_property
     def wheel_center(self) -> np.ndarray:
-        return self._per_wheel("pos")[..., ::2]
+        return self.truth("pos")[..., ::2]
 
     @cached_property
     def wheel_velocity(self) -> np.ndarray:
-        return self._per_wheel("vel")[..., ::2]
+        return self.truth("vel")[..., ::2]
 
     @cached_property
     def wheel_rate_world(self) -> np.ndarray:
-        return np.einsum("...k,...k->...", self._per_wheel("angvel"), self._per_wheel("axle"))
+        return np.einsum("...k,...k->...", self.truth("angvel"), self.truth("axle"))
 
     @cached_property
     def chassis(self) -> np.ndarray:
