@@ -5,7 +5,13 @@ should be none). It owns the list of layers and how imports are read; tests/test
 uses the same.
 
     python scripts/architecture.py                 # draw docs/architecture.png, print figures
-    python scripts/architecture.py --rev d6e2994   # figures of an older revision only
+    python scripts/architecture.py --rev d6e2994   # also the figures of an older revision
+    python scripts/architecture.py --write         # + the changes: docs/results/
+
+``--write`` also measures how many files three everyday changes touch, by making each one
+for real in a scratch clone of the checkout's HEAD (:data:`CHANGES`: a logged ground-truth
+readout, a terrain type, a shipped controller) and running the tests that must then pass;
+scripts/generate_docs.py puts the table it writes into docs/ARCHITECTURE.md.
 
 A module's layer is its subpackage of rover_sim (scene, sim, optics, analysis, studies);
 modules at the top level (cli, env, viewer) are the interfaces; before the layout by layer
@@ -16,10 +22,13 @@ from __future__ import annotations
 
 import argparse
 import ast
+import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import rover_sim  # noqa: F401  (first: it sets the environment mujoco and numpy read on import)
@@ -194,21 +203,23 @@ def _nesting(node: ast.AST, depth: int = 0) -> int:
 
 
 def figures(rev: str | None) -> dict:
-    """Lines of code per layer (non-blank, non-comment), the longest function and the
-    deepest nesting, at ``rev``."""
+    """Lines of code per layer (non-blank, non-comment), the longest module (its lines of
+    code), the longest function and the deepest nesting, at ``rev``."""
     current = _current_layers()
     loc: Counter[str] = Counter()
-    longest, deepest = ("", 0), ("", 0)
+    longest, deepest, biggest = ("", 0), ("", 0), ("", 0)
     for path, text in _files(rev).items():
         lines = [ln.strip() for ln in text.splitlines()]
-        loc[layer_of(path, current)] += sum(1 for ln in lines if ln and not ln.startswith("#"))
+        code = sum(1 for ln in lines if ln and not ln.startswith("#"))
+        loc[layer_of(path, current)] += code
+        biggest = max(biggest, (path, code), key=lambda w: w[1])
         for node in ast.walk(ast.parse(text)):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 where = f"{path}:{node.name}"
                 n = node.end_lineno - node.lineno + 1
                 longest = max(longest, (where, n), key=lambda w: w[1])
                 deepest = max(deepest, (where, _nesting(node)), key=lambda w: w[1])
-    return {"loc": loc, "longest": longest, "deepest": deepest}
+    return {"loc": loc, "longest": longest, "deepest": deepest, "biggest": biggest}
 
 
 def layer_edges(files: dict[str, str]) -> Counter[tuple[str, str]]:
@@ -323,6 +334,182 @@ def draw(dest: Path) -> None:
     plt.close(fig)
 
 
+@dataclass(frozen=True)
+class Edit:
+    """``text`` put into the file at ``path`` before the first ``anchor`` (after it with
+    ``after``; at the end for an empty anchor)."""
+
+    path: str
+    anchor: str
+    text: str
+    after: bool = False
+
+
+@dataclass(frozen=True)
+class Change:
+    """An everyday change as a newcomer would make it: its edits, complete (code, its
+    test and the docs that list such things), and the tests that must pass after it."""
+
+    name: str
+    edits: tuple[Edit, ...]
+    tests: tuple[str, ...]
+
+
+_RAMP = '''@dataclass(frozen=True)
+class RampTerrain(Terrain):
+    """A slope rising ``height`` over ``length`` from ``x``, then a plateau."""
+
+    type: ClassVar[str] = "ramp"
+    height: float = field(default=0.05, metadata={"min": 0.0, "max": 0.3, "doc": "m"})
+    length: float = field(default=0.3, metadata={"min": 0.01, "max": 5.0, "doc": "m"})
+
+    def ground_points(self, seed: int = 0) -> np.ndarray:
+        return np.array([[self.x, 0.0], [self.x + self.length, self.height]])
+
+
+'''
+_RAMP_TEST = """
+
+def test_ramp():
+    from rover_sim.scene import scenario_file
+    from rover_sim.sim.simulation import Simulation
+
+    s = scenario_file.load("step_carpet", ["terrain.type=ramp", "terrain.height=0.04"])
+    sim = Simulation(s)  # the scene builds
+    r = sim.geometry.wheel_radius
+    path = WheelCenterPath(sim.ground, r)
+    assert path.height(s.terrain.x + 1.0)[0] == pytest.approx(0.04 + r)
+"""
+_SLOW = """def _slow(scenario: Scenario, sim: Simulation, paths: SidePaths) -> Controller:
+    return FixedSpeedController(0.5 * scenario.rover.speed, sim.geometry.wheel_radius)
+
+
+"""
+_SLOW_TEST = """
+
+def test_slow_drives_at_half_speed():
+    s = run(scenario_file.load("hill_wood", ["controller.type=slow", "duration=10"]))
+    assert 0.1 < s.summary["distance_m"] < 0.2
+"""
+_READOUT = """    "chassis_vel": Truth(
+        "framelinvel", "vel", (names.CHASSIS,), "body", "chassis_vel_true", "m/s"
+    ),
+"""
+_READOUT_TEST = """
+
+def test_chassis_velocity(climb):
+    assert climb["chassis_vel_true"][:, 0].mean() > 0.01  # it drives on
+"""
+CHANGES = (
+    Change(
+        "a ground-truth readout, logged",
+        (
+            Edit("rover_sim/scene/readouts.py", "TRUTH = {\n", _READOUT, after=True),
+            Edit("tests/test_readouts.py", "", _READOUT_TEST),
+        ),
+        ("tests/test_readouts.py", "tests/test_tidy.py"),
+    ),
+    Change(
+        "a terrain type",
+        (
+            Edit("rover_sim/scene/terrain.py", "TERRAINS: dict[", _RAMP),
+            Edit(
+                "rover_sim/scene/terrain.py", "    for cls in (\n", "        RampTerrain,\n", True
+            ),
+            Edit("tests/test_terrain.py", "", _RAMP_TEST),
+            Edit("docs/SPEC.md", "| stones | profile", " | ramp", True),
+            Edit("docs/SCENARIOS.md", "| stones | profile", " | ramp", True),
+        ),
+        ("tests/test_terrain.py", "tests/test_scenario.py"),
+    ),
+    Change(
+        "a shipped controller",
+        (
+            Edit("rover_sim/sim/controllers.py", "def _smac(", _SLOW),
+            Edit(
+                "rover_sim/sim/controllers.py",
+                '    "fixed": _fixed,\n',
+                '    "slow": _slow,\n',
+                True,
+            ),
+            Edit(
+                "rover_sim/scene/scenario.py", 'SHIPPED_CONTROLLERS = ("fixed", ', '"slow", ', True
+            ),
+            Edit("tests/test_controllers.py", "", _SLOW_TEST),
+            Edit(
+                "docs/SPEC.md", "Shipped types: `fixed`, ", "`slow` (fixed, at half speed), ", True
+            ),
+        ),
+        (
+            "tests/test_controllers.py::test_slow_drives_at_half_speed",
+            "tests/test_user_controllers.py",
+        ),
+    ),
+)
+
+
+def _apply(root: Path, edit: Edit) -> None:
+    path = root / edit.path
+    text = path.read_text()
+    if not edit.anchor:
+        path.write_text(text + edit.text)
+        return
+    at = text.find(edit.anchor)
+    if at < 0:
+        raise LookupError(f"{edit.path}: no {edit.anchor!r} to edit at (update CHANGES)")
+    at += len(edit.anchor) if edit.after else 0
+    path.write_text(text[:at] + edit.text + text[at:])
+
+
+def measure(change: Change) -> dict:
+    """``change`` made in a scratch clone of HEAD: the files it touched and whether the
+    tests then passed."""
+    with tempfile.TemporaryDirectory(prefix="architecture-") as tmp:
+        clone = Path(tmp) / "clone"
+        subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+        for edit in change.edits:
+            _apply(clone, edit)
+        touched = subprocess.run(
+            ["git", "-C", str(clone), "diff", "--name-only"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()
+        env = {**os.environ, "PYTHONPATH": str(clone)}
+        command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p"]
+        command += ["no:xdist", *change.tests]
+        tests = subprocess.run(command, cwd=clone, env=env, capture_output=True, text=True)
+    return {"change": change.name, "files": touched, "passed": tests.returncode == 0}
+
+
+def table(f: dict, graph: dict[str, set[str]], changes: list[dict]) -> str:
+    """docs/results/architecture.md: the figures of issue 23 at HEAD."""
+    rev = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    readme = len((ROOT / "README.md").read_text().splitlines())
+    rows = [
+        ("README lines", str(readme)),
+        ("import circles", str(len(circles(graph)))),
+        ("upward imports", str(len(upward(graph)))),
+        ("lines of code (smac, rover_sim)", str(sum(f["loc"].values()))),
+        ("longest module (lines of code)", f"`{f['biggest'][0]}` ({f['biggest'][1]})"),
+        ("longest function (lines)", f"`{f['longest'][0]}` ({f['longest'][1]})"),
+        ("deepest nesting (levels)", f"`{f['deepest'][0]}` ({f['deepest'][1]})"),
+    ]
+    for c in changes:
+        ok = "" if c["passed"] else " (its tests FAILED)"
+        files = ", ".join(f"`{n}`" for n in c["files"])
+        rows.append((f"files {c['change']} touches", f"{len(c['files'])}: {files}{ok}"))
+    lines = [f"Measured at {rev} by `python scripts/architecture.py --write`.", ""]
+    lines += ["| figure | value |", "|---|---|"]
+    lines += [f"| {a} | {b} |" for a, b in rows]
+    return "\n".join(lines) + "\n"
+
+
 def _print(rev: str | None, f: dict) -> None:
     print(f"## {rev or 'working tree'}")
     graph = import_graph(_files(rev))
@@ -331,6 +518,7 @@ def _print(rev: str | None, f: dict) -> None:
     for layer in ("smac", *LAYERS):
         print(f"  {layer:11s} {f['loc'][layer]:6d} lines")
     print(f"  total       {sum(f['loc'].values()):6d} lines")
+    print(f"  longest module:   {f['biggest'][0]} ({f['biggest'][1]} lines of code)")
     print(f"  longest function: {f['longest'][0]} ({f['longest'][1]} lines)")
     print(f"  deepest nesting:  {f['deepest'][0]} ({f['deepest'][1]} levels)")
 
@@ -339,12 +527,23 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rev", action="append", default=[], help="also measure a revision")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "architecture.png")
+    parser.add_argument(
+        "--write", action="store_true", help="measure the changes; write docs/results/"
+    )
     args = parser.parse_args(argv)
     for rev in args.rev:
         _print(rev, figures(rev))
-    _print(None, figures(None))
+    f = figures(None)
+    _print(None, f)
     draw(args.out)
     print(f"wrote {args.out}")
+    if args.write:
+        changes = [measure(c) for c in CHANGES]
+        dest = ROOT / "docs" / "results" / "architecture.md"
+        dest.write_text(table(f, import_graph(_files(None)), changes))
+        print(dest.read_text(), end="")
+        print(f"wrote {dest}")
+        return 0 if all(c["passed"] for c in changes) else 1
     return 0
 
 
