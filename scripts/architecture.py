@@ -414,7 +414,10 @@ CHANGES = (
         (
             Edit("rover_sim/scene/terrain.py", "TERRAINS: dict[", _RAMP),
             Edit(
-                "rover_sim/scene/terrain.py", "    for cls in (\n", "        RampTerrain,\n", True
+                "rover_sim/scene/terrain.py",
+                "        HillTerrain,\n",
+                "        RampTerrain,\n",
+                True,
             ),
             Edit("tests/test_terrain.py", "", _RAMP_TEST),
             Edit("docs/SPEC.md", "| stones | profile", " | ramp", True),
@@ -479,6 +482,8 @@ def measure(change: Change) -> dict:
         command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p"]
         command += ["no:xdist", *change.tests]
         tests = subprocess.run(command, cwd=clone, env=env, capture_output=True, text=True)
+        if tests.returncode:
+            print(f"{change.name}: its tests failed\n{tests.stdout[-3000:]}", file=sys.stderr)
     return {"change": change.name, "files": touched, "passed": tests.returncode == 0}
 
 
