@@ -538,7 +538,25 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=version())
     _add_verbosity(parser, False)
     sub = parser.add_subparsers(dest="command", required=True)
+    for add in (
+        _run_parser,
+        _track_parser,
+        _compare_parser,
+        _view_parser,
+        _sweep_parser,
+        _replay_parser,
+        _export_parser,
+        _plot_parser,
+        _reproduce_parser,
+        _rig_parser,
+    ):
+        add(sub)
+    for p in sub.choices.values():  # before or after the command: rover-sim -q run ... -q
+        _add_verbosity(p, argparse.SUPPRESS)
+    return parser
 
+
+def _run_parser(sub) -> None:
     p = sub.add_parser("run", help="run one scenario in closed loop and write its outputs")
     p.add_argument("scenario", help="scenario file, or the name of a shipped scenario")
     p.add_argument(
@@ -563,6 +581,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_run)
 
+
+def _track_parser(sub) -> None:
     p = sub.add_parser("track", help="track the wheel markers in a video file")
     p.add_argument("video", help="an MP4 (or any video PyAV reads)")
     p.add_argument(
@@ -571,6 +591,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="CSV of tracked wheel centers (default VIDEO.tracked.csv)")
     p.set_defaults(func=cmd_track)
 
+
+def _compare_parser(sub) -> None:
     p = sub.add_parser("compare", help="run scenarios x controllers x seeds and tabulate")
     p.add_argument(
         "scenarios", nargs="+", help="scenario files or shipped names (spaces or commas)"
@@ -593,6 +615,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_compare)
 
+
+def _view_parser(sub) -> None:
     p = sub.add_parser(
         "view", help="watch a scenario's closed loop in MuJoCo's viewer, in real time"
     )
@@ -602,6 +626,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p, "override a scenario value (repeatable)")
     p.set_defaults(func=cmd_view)
 
+
+def _sweep_parser(sub) -> None:
     p = sub.add_parser(
         "sweep",
         help="run a study (scenarios x grid x controllers x seeds) into a resumable store",
@@ -620,6 +646,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_sweep)
 
+
+def _replay_parser(sub) -> None:
     p = sub.add_parser(
         "replay",
         help="run the SMAC estimator on recorded measurements (CSV or ROS 2 bag)",
@@ -646,6 +674,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p, "override a scenario value, e.g. estimator.sigma_front=0.01 (repeatable)")
     p.set_defaults(func=cmd_replay)
 
+
+def _export_parser(sub) -> None:
     p = sub.add_parser(
         "export",
         help="write a run's measurements as a ROS 2 bag or CSV, or a results store as a table",
@@ -663,6 +693,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="STORE: the table file (default: beside the store)")
     p.set_defaults(func=cmd_export)
 
+
+def _plot_parser(sub) -> None:
     p = sub.add_parser("plot", help="draw the paper's figures from a run directory")
     p.add_argument(
         "figure",
@@ -680,6 +712,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="directory for the PNG files (default: the run directory)")
     p.set_defaults(func=cmd_plot)
 
+
+def _reproduce_parser(sub) -> None:
     p = sub.add_parser(
         "reproduce",
         help="the golden check: rerun the golden set and compare it with its reference",
@@ -723,6 +757,8 @@ lie within their bands, 1 when any moved (or a run failed), 2 on bad input.
     _add_set(p, "override a value in every run, e.g. ground.friction=0.9 (repeatable)")
     p.set_defaults(func=cmd_reproduce)
 
+
+def _rig_parser(sub) -> None:
     p = sub.add_parser(
         "rig",
         help="single-wheel test rig on a soil: drawbar pull, sinkage and torque against slip",
@@ -736,9 +772,6 @@ lie within their bands, 1 when any moved (or a run failed), 2 on bad input.
     p.add_argument("--out", required=True, help="directory for rig.csv, rig.json, rig.png")
     _add_set(p, "override a scenario value, e.g. ground.soil.phi=0.5 (repeatable)")
     p.set_defaults(func=cmd_rig)
-    for p in sub.choices.values():  # before or after the command: rover-sim -q run ... -q
-        _add_verbosity(p, argparse.SUPPRESS)
-    return parser
 
 
 def _add_verbosity(parser: argparse.ArgumentParser, default) -> None:
