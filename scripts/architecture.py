@@ -464,12 +464,13 @@ def _apply(root: Path, edit: Edit) -> None:
     path.write_text(text[:at] + edit.text + text[at:])
 
 
-def measure(change: Change) -> dict:
-    """``change`` made in a scratch clone of HEAD: the files it touched and whether the
+def measure(change: Change, rev: str) -> dict:
+    """``change`` made in a scratch clone at ``rev``: the files it touched and whether the
     tests then passed."""
     with tempfile.TemporaryDirectory(prefix="architecture-") as tmp:
         clone = Path(tmp) / "clone"
-        subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+        subprocess.run(["git", "clone", "-q", "--no-checkout", str(ROOT), str(clone)], check=True)
+        subprocess.run(["git", "-C", str(clone), "checkout", "-q", rev], check=True)
         for edit in change.edits:
             _apply(clone, edit)
         touched = subprocess.run(
@@ -487,14 +488,17 @@ def measure(change: Change) -> dict:
     return {"change": change.name, "files": touched, "passed": tests.returncode == 0}
 
 
-def table(f: dict, graph: dict[str, set[str]], changes: list[dict]) -> str:
-    """docs/results/architecture.md: the figures of issue 23 at HEAD."""
-    rev = subprocess.run(
+def _head() -> str:
+    return subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
         capture_output=True,
         text=True,
         check=True,
     ).stdout.strip()
+
+
+def table(f: dict, graph: dict[str, set[str]], changes: list[dict], rev: str) -> str:
+    """docs/results/architecture.md: the figures of issue 23; the changes made at ``rev``."""
     readme = len((ROOT / "README.md").read_text().splitlines())
     rows = [
         ("README lines", str(readme)),
@@ -543,9 +547,10 @@ def main(argv: list[str] | None = None) -> int:
     draw(args.out)
     print(f"wrote {args.out}")
     if args.write:
-        changes = [measure(c) for c in CHANGES]
+        rev = _head()
+        changes = [measure(c, rev) for c in CHANGES]
         dest = ROOT / "docs" / "results" / "architecture.md"
-        dest.write_text(table(f, import_graph(_files(None)), changes))
+        dest.write_text(table(f, import_graph(_files(None)), changes, rev))
         print(dest.read_text(), end="")
         print(f"wrote {dest}")
         return 0 if all(c["passed"] for c in changes) else 1
