@@ -32,6 +32,7 @@ The results files, and what writes each:
   ``bench/bench_throughput.py``, ``bench_study.py`` and ``bench_numerics.py`` with
   ``--write``, verbatim;
 - ``docs/results/controller_benchmark.md``: ``scripts/controller_benchmark.py``, verbatim.
+- ``docs/results/architecture.md``: ``scripts/architecture.py --write``, verbatim.
 
 An unknown NAME, or a block that is not closed, is one line and exit code 2.
 """
@@ -306,6 +307,11 @@ def controller_benchmark(root: Path) -> str:
     return _verbatim(root, "controller_benchmark", "`scripts/controller_benchmark.py`")
 
 
+def architecture(root: Path) -> str:
+    """The size figures and how many files everyday changes touch."""
+    return _verbatim(root, "architecture", "`scripts/architecture.py --write`")
+
+
 GENERATORS: dict[str, Callable[[Path], str]] = {
     "reproduction_claims": reproduction_claims,
     "drive_stiffness": drive_stiffness,
@@ -321,6 +327,7 @@ GENERATORS: dict[str, Callable[[Path], str]] = {
     "study_speed": study_speed,
     "numerics": numerics,
     "controller_benchmark": controller_benchmark,
+    "architecture": architecture,
 }
 
 
