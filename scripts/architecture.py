@@ -28,8 +28,8 @@ import sys
 import tempfile
 import textwrap
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import rover_sim  # noqa: F401  (first: it sets the environment mujoco and numpy read on import)
 
@@ -51,7 +51,7 @@ ROLES = {
     "optics": "the side camera, video, calibration, tracking (cv2, av)",
     "analysis": "optical ground truth, statistics, figures of a run",
     "studies": "output folders, sweeps and their store, comparisons",
-    "interfaces": "the CLI, the dm_env environment, the viewer",
+    "interfaces": "the CLI, the Python API, the dm_env and Gymnasium environments, the viewer",
 }
 # Flat modules of older revisions, renamed when they moved into their layer.
 RENAMED = {"optics": "imaging", "terrain_geometry": "terrain"}
@@ -81,6 +81,8 @@ def _current_layers() -> dict[str, str]:
     """Module name -> layer, from the working tree's layout."""
     out = {}
     for path in (ROOT / "rover_sim").rglob("*.py"):
+        if path.stem == "__init__":  # a package's layer is its folder's, not by name
+            continue
         parts = path.relative_to(ROOT / "rover_sim").with_suffix("").parts
         out[parts[-1]] = parts[0] if len(parts) > 1 else "interfaces"
     return out
@@ -334,8 +336,7 @@ def draw(dest: Path) -> None:
     plt.close(fig)
 
 
-@dataclass(frozen=True)
-class Edit:
+class Edit(NamedTuple):
     """``text`` put into the file at ``path`` before the first ``anchor`` (after it with
     ``after``; at the end for an empty anchor)."""
 
@@ -345,8 +346,7 @@ class Edit:
     after: bool = False
 
 
-@dataclass(frozen=True)
-class Change:
+class Change(NamedTuple):
     """An everyday change as a newcomer would make it: its edits, complete (code, its
     test and the docs that list such things), and the tests that must pass after it."""
 
@@ -402,7 +402,7 @@ def test_chassis_velocity(climb):
 """
 CHANGES = (
     Change(
-        "a ground-truth readout, logged",
+        "a logged ground-truth readout",
         (
             Edit("rover_sim/scene/readouts.py", "TRUTH = {\n", _READOUT, after=True),
             Edit("tests/test_readouts.py", "", _READOUT_TEST),
