@@ -83,12 +83,20 @@ def test_logged_readouts_are_in_the_log(climb, moving):
         assert np.isfinite(climb[truth.log]).all()
 
 
-def test_chassis_angular_velocity_integrates_to_the_pitch(climb):
-    """Over the step the chassis pitches up and down by about 0.1 rad: minus its angular
-    velocity about world y (pitch is positive nose-up), integrated over the control
-    instants, follows the pitch (to 0.015 rad measured; the 50 Hz samples miss the
-    bounces between them)."""
-    t, pitch = climb["t"], climb["chassis_pose"][:, 2]
-    turned = cumulative_trapezoid(-climb["chassis_angvel_true"][:, 1], t, initial=0.0)
+def test_chassis_angular_velocity_integrates_to_the_pitch():
+    """Over the carpet step the chassis pitches up and down by about 0.11 rad: minus its
+    angular velocity about world y (pitch is positive nose-up), integrated over every
+    physics step, is the pitch it turned through (to 2e-4 rad measured)."""
+    scenario = scenario_file.load("step_carpet", ["duration=14"])
+    sim = Simulation(scenario)
+    rate = scenario.rover.speed / sim.geometry.wheel_radius
+    rows = []
+    for _ in range(scenario.n_control_steps):
+        sim.sense()
+        sim.act(np.full(6, rate), scenario.substeps)
+        rows.append(sim.interval)
+    r = sim.readouts(np.concatenate(rows))
+    pitch = r.chassis[:, 2]
+    turned = cumulative_trapezoid(-r.truth("chassis_angvel")[:, 1], dx=sim.model.opt.timestep)
     assert np.ptp(pitch) > 0.05
-    np.testing.assert_allclose(turned, pitch - pitch[0], atol=0.2 * np.ptp(pitch))
+    np.testing.assert_allclose(turned, pitch[1:] - pitch[0], atol=1e-3)
