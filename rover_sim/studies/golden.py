@@ -19,7 +19,6 @@ import dataclasses
 import json
 import math
 import tempfile
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -27,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from rover_sim.analysis.stats import Interval, median_ci, proportion_ci
+from rover_sim.scene import toml_file
 from rover_sim.studies import interrupts, outputs, sweep
 from rover_sim.studies.sweep import Study, StudyError, StudyResult
 
@@ -216,12 +216,7 @@ class Golden:
 
 def load_golden(path: Path = GOLDEN_FILE) -> Golden:
     """The golden set of a golden.toml."""
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as err:
-        raise GoldenError(f"{path}: cannot read: {err.strerror}") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise GoldenError(f"{path}: not valid TOML: {err}") from None
+    raw = toml_file.read(path, str(path), GoldenError)
     raw.pop("description", None)
     return Golden.from_dict(raw, str(path))
 
