@@ -82,6 +82,23 @@ def test_margin_widens_the_render_at_the_same_focal_length():
     assert (np.abs(a.astype(int) - b).max(axis=-1) <= 1).mean() > 0.999
 
 
+def test_window_renders_the_crop_of_the_whole_sensor():
+    """A window of the sensor, with a lens margin, rendered through MuJoCo's off-center
+    frustum, is the crop of the whole render (not shifted by a pixel: that would leave
+    several percent of the pixels different)."""
+    sc = scenario_file.from_dict(SMALL)
+    qpos = runner.run(sc).log["qpos"][-1]
+    model = scene_model(sc)
+    window = (100, 140, 300, 120)
+    with imaging.Renderer(model) as whole, imaging.Renderer(model, (6, 4), window) as part:
+        full, cut = whole.render(qpos), part.render(qpos)[4:-4, 6:-6]
+    np.testing.assert_allclose(part.principal, whole.principal - [100, 140] + [6, 4])
+    crop = full[140:260, 100:400].astype(int)
+    assert (np.abs(crop - cut).max(axis=-1) <= 1).mean() > 0.999
+    shifted = np.roll(full, 1, axis=0)[140:260, 100:400].astype(int)
+    assert (np.abs(shifted - cut).max(axis=-1) <= 1).mean() < 0.99
+
+
 def test_blur_averages_linear_intensity_over_the_exposure():
     cam = _camera(motion_blur=True)
     # 2 px of image motion in a 20 ms exposure: 4 sub-frames half a pixel apart.
@@ -172,7 +189,8 @@ def test_webcam_stream_decodes_every_frame_in_order_at_its_bitrate():
 
 def test_blur_sub_frames_move_the_rover_as_a_render_would():
     """A sub-frame moved from the frame time's render (MotionShift) matches the render at
-    its own instant: 20 ms at 0.2 m/s, a 1.2 px step, leaves a third of the difference."""
+    its own instant: 20 ms at 0.2 m/s, a 1.2 px step, leaves a third of the difference;
+    the static scene stays where it is, but within two pixels of the rover."""
     sc = scenario_file.from_dict(
         {"duration": 2.1, "rover": {"speed": 0.2}, "camera": {"width": 640, "height": 360}}
     )
@@ -182,11 +200,16 @@ def test_blur_sub_frames_move_the_rover_as_a_render_would():
     with imaging.Renderer(model) as renderer:
         shift = imaging.MotionShift(renderer)
         now, later = renderer.render(poses(2.0)), renderer.render(poses(2.02))
-        moved = shift.move(now, poses(2.0), poses(2.02))
+        plate = renderer.render(shift.parked(poses(2.0)))
+        (moved,) = shift.move(now, plate, poses(2.0), [poses(2.02)])
         markers, _, box = shift._pose(poses(2.0))
     assert abs(shift._pose(poses(2.02))[0][:, 0] - markers[:, 0]).min() > 1.0  # px: it moves
-    (x0, y0), (x1, y1) = box.min(axis=0).astype(int), box.max(axis=0).astype(int)
+    (x0, y0), (x1, y1) = box.astype(int)
     rover = (slice(y0, y1), slice(x0, x1))
     before = np.abs(now[rover].astype(int) - later[rover]).mean()
     after = np.abs(moved[rover].astype(int) - later[rover]).mean()
     assert after < 0.4 * before
+    shown = ((now != plate) | (later != plate)).any(axis=-1).astype(np.uint8)
+    static = cv2.dilate(shown, np.ones((5, 5), np.uint8)) == 0
+    assert static[rover].mean() > 0.3  # ground and wall inside the rover's box
+    np.testing.assert_array_equal(moved[static], now[static])
