@@ -37,6 +37,7 @@ The results files, and what writes each:
 - ``docs/results/controller_benchmark.json``: the ``summaries.json`` that
   ``rover-sim sweep studies/controller_benchmark.toml --out DIR`` writes, copied;
 - ``docs/results/controller_steps.json``: ``scripts/controller_steps.py``.
+- ``docs/results/architecture.md``: ``scripts/architecture.py --write``, verbatim.
 
 An unknown NAME, or a block that is not closed, is one line and exit code 2.
 """
@@ -504,6 +505,11 @@ def controller_steps(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def architecture(root: Path) -> str:
+    """The size figures and how many files everyday changes touch."""
+    return _verbatim(root, "architecture", "`scripts/architecture.py --write`")
+
+
 GENERATORS: dict[str, Callable[[Path], str]] = {
     "reproduction_claims": reproduction_claims,
     "drive_stiffness": drive_stiffness,
@@ -522,6 +528,7 @@ GENERATORS: dict[str, Callable[[Path], str]] = {
     "numerics": numerics,
     "controller_benchmark": controller_benchmark,
     "controller_steps": controller_steps,
+    "architecture": architecture,
 }
 
 
