@@ -8,10 +8,9 @@ the exit code, and stdout and stderr as the command wrote them, an escaped excep
 the traceback the interpreter would print (exit code 1), so that "no traceback" stays a
 real check. ``sys.argv`` is the command's during the call, as the provenance records it.
 
-The study commands run in a new interpreter: their workers are forked, which is safe from
-a command, with no other thread, but not from a test worker, whose threads may hold
-locks (a forked study worker was seen to hang). So do tests of the process itself
-(signals, the installed script, the environment), which call ``subprocess`` directly.
+Study workers are spawned from here, new interpreters, where a command forks them: a
+test worker has other threads (``executors.ProcessPool``). Tests of the process itself
+(signals, the installed script, the environment) call ``subprocess`` directly.
 """
 
 from __future__ import annotations
@@ -25,14 +24,9 @@ from pathlib import Path
 
 from rover_sim import cli
 
-FORKING = {"compare", "sweep", "reproduce"}  # the commands that run studies on worker processes
-
 
 def run(*args: str, cwd: str | Path | None = None) -> subprocess.CompletedProcess:
     args = tuple(str(a) for a in args)
-    if args and args[0] in FORKING:
-        command = [sys.executable, "-m", "rover_sim.cli", *args]
-        return subprocess.run(command, capture_output=True, text=True, cwd=cwd, timeout=600)
     out, err = io.StringIO(), io.StringIO()
     argv = sys.argv
     sys.argv = ["rover-sim", *args]

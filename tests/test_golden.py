@@ -8,9 +8,9 @@ The reduced set (one scenario, two controllers, three seeds, the step brought ne
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
+import cli_runner
 import pytest
 
 from rover_sim.analysis.stats import Interval
@@ -22,14 +22,7 @@ TINY = ["--set", "duration=5", "--set", "terrain.x=0.36"]
 
 
 def reproduce(*args: str) -> subprocess.CompletedProcess:
-    # -m from the checkout: this tree's package, whichever one is installed.
-    return subprocess.run(
-        [sys.executable, "-m", "rover_sim.cli", "reproduce", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
+    return cli_runner.run("reproduce", *args, cwd=ROOT)
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ import ctypes
 import multiprocessing
 import os
 import signal
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -72,13 +73,17 @@ class _Worker:
 class ProcessPool:
     """``workers`` long-lived worker processes fed one job at a time.
 
-    Workers are forked (they inherit the imported modules) before the caller starts any
-    thread, and are started by :meth:`results`, so no more start than there are jobs.
+    Workers are forked (they inherit the imported modules) where the process has no other
+    thread, as a command creating its pool before its first progress bar; else spawned,
+    each a new interpreter: a fork copies the locks other threads hold (a Jupyter
+    kernel's, a test runner's), and a child may wait on one forever. They are started by
+    :meth:`results`, so no more start than there are jobs.
     """
 
     def __init__(self, fn: Callable, workers: int):
         self.fn, self.workers = fn, workers
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+        alone = threading.active_count() == 1
+        method = "fork" if alone and "fork" in multiprocessing.get_all_start_methods() else "spawn"
         self._ctx = multiprocessing.get_context(method)
         self._pool: list[_Worker] = []
 
