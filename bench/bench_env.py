@@ -24,20 +24,20 @@ import rover_sim  # noqa: F401  (first: it sets the environment mujoco and numpy
 import numpy as np
 
 from rover_sim import env as rover_env
-from rover_sim.scene import scenario, scenario_file
+from rover_sim.scene import config, scenario_file
 from rover_sim.sim.runner import run
 
 
-def runner_rate(scn: scenario.Scenario) -> float:
+def runner_rate(scenario: config.Scenario) -> float:
     start = time.process_time()
-    result = run(scn)
+    result = run(scenario)
     return len(result.log["t"]) / (time.process_time() - start)
 
 
-def env_rate(scn: scenario.Scenario) -> float:
+def env_rate(scenario: config.Scenario) -> float:
     start = time.process_time()
-    env = rover_env.load(scn)
-    cmd = np.full(6, scn.rover.speed / env.geometry.wheel_radius)
+    env = rover_env.load(scenario)
+    cmd = np.full(6, scenario.rover.speed / env.geometry.wheel_radius)
     timestep, steps = env.reset(), 0
     while not timestep.last():
         timestep = env.step(cmd)
@@ -54,7 +54,7 @@ def main() -> None:
     print("| estimator | runner (steps/s) | env.step (steps/s) | ratio |")
     print("|---|---|---|---|")
     for estimator in ("false", "true"):
-        scn = scenario_file.load(
+        scenario = scenario_file.load(
             args.scenario,
             [
                 f"duration={args.duration}",
@@ -64,8 +64,8 @@ def main() -> None:
         )
         rates = {"runner": [], "env": []}
         for _ in range(args.repeats):
-            rates["runner"].append(runner_rate(scn))
-            rates["env"].append(env_rate(scn))
+            rates["runner"].append(runner_rate(scenario))
+            rates["env"].append(env_rate(scenario))
         r, e = (statistics.median(rates[k]) for k in ("runner", "env"))
         print(f"| {estimator} | {r:.0f} | {e:.0f} | {e / r:.3f} |")
 

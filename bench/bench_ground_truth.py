@@ -21,7 +21,7 @@ import rover_sim  # noqa: F401  (first: it sets the environment mujoco and numpy
 import mujoco
 import numpy as np
 
-from rover_sim.scene import scenario, scenario_file
+from rover_sim.scene import config, scenario_file
 from rover_sim.sim import metrics
 from rover_sim.sim.controllers import make_controller
 from rover_sim.sim.runner import ClosedLoop, command
@@ -60,16 +60,16 @@ class ContactSlipProbe:
             self.slip[w] += abs(point @ tangent) * m.opt.timestep
 
 
-def measure(scn: scenario.Scenario) -> dict:
-    loop = ClosedLoop(scn)
+def measure(scenario: config.Scenario) -> dict:
+    loop = ClosedLoop(scenario)
     sim = loop.sim
     probe = ContactSlipProbe(sim)
     sim.step_hooks.append(probe)
-    controller = make_controller(scn, sim, loop.paths)
+    controller = make_controller(scenario, sim, loop.paths)
     while not loop.done:
         loop.advance(command(controller, *loop.observe()))
     result = loop.result()
-    r, dt = loop.sim.readouts(loop.log.sensordata), scn.control_dt
+    r, dt = loop.sim.readouts(loop.log.sensordata), scenario.control_dt
     # The old figures: instants sampled at the control rate, slip from the encoder rate.
     v_joint, _ = metrics.slip_velocity(r.wheel_center, r.wheel_velocity, r.wheel_rate, loop.paths)
     v_abs, _ = metrics.slip_velocity(

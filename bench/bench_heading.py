@@ -26,17 +26,19 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rover_sim.scene import scenario as scenario_mod  # noqa: E402
-from rover_sim.scene import scenario_file
+from rover_sim.scene import (
+    config,  # noqa: E402
+    scenario_file,
+)
 from rover_sim.sim.controllers import make_controller  # noqa: E402
 from rover_sim.sim.runner import ClosedLoop, command  # noqa: E402
 from rover_sim.sim.simulation import rpy_from_quat  # noqa: E402
 
 
-def drift(scn, unequal: float) -> dict:
+def drift(scenario, unequal: float) -> dict:
     """One run's figures: sideways drift (m), max |yaw| (rad), success, slip, energy."""
-    loop = ClosedLoop(scn)
-    controller = make_controller(scn, loop.sim, loop.paths)
+    loop = ClosedLoop(scenario)
+    controller = make_controller(scenario, loop.sim, loop.paths)
     weaker = np.repeat([1.0 - unequal, 1.0], 3)
     while not loop.done:
         meas, est = loop.observe()
@@ -66,7 +68,7 @@ def main() -> None:
         parser.error(f"--unequal: expected a value in [0, 1), got {args.unequal}")
     try:
         base = scenario_file.load(args.scenario, args.set)
-    except scenario_mod.ScenarioError as err:
+    except config.ScenarioError as err:
         parser.error(str(err))
     print(
         f"{base.name}, left drive {100 * args.unequal:g} % weaker, {base.duration:g} s "

@@ -19,12 +19,12 @@ SUSPENSIONS = ("parallel", "hinge")
 
 
 def wall_time(name: str, suspension: str) -> float:
-    scn = scenario_file.load(
+    scenario = scenario_file.load(
         name,
         ["controller.type=fixed", "controller.estimator=false", f"rover.suspension={suspension}"],
     )
     start = time.perf_counter()
-    run(scn)
+    run(scenario)
     return time.perf_counter() - start
 
 

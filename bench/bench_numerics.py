@@ -53,8 +53,8 @@ def slip() -> float:
     from rover_sim.scene import scenario_file
     from rover_sim.sim import runner
 
-    scn = scenario_file.replace(scenario_file.load("step_carpet"), ["controller.type=smac"])
-    return runner.run(scn).summary["slip_distance_m"]
+    scenario = scenario_file.replace(scenario_file.load("step_carpet"), ["controller.type=smac"])
+    return runner.run(scenario).summary["slip_distance_m"]
 
 
 def child(what: str, dispatch: bool) -> object:

@@ -98,8 +98,8 @@ def main() -> None:
         rows = []
         for controller in CONTROLLERS:
             results = {
-                k: run(scenario_file.replace(scn, [f"controller.type={controller}"]))
-                for k, scn in variants.items()
+                k: run(scenario_file.replace(scenario, [f"controller.type={controller}"]))
+                for k, scenario in variants.items()
             }
             rows.append((controller, results))
     keys = list(figures(rows[0][1]["polyline"]))

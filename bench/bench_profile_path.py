@@ -86,9 +86,9 @@ def main() -> None:
         for n in SIZES:
             raw = {"duration": 5.0, "terrain": {"type": "profile", "points": profile(n, shape)}}
             t = time.perf_counter()
-            scn = scenario_file.from_dict(raw)
+            scenario = scenario_file.from_dict(raw)
             validation = time.perf_counter() - t
-            ground = arena.build_track(scn).grounds[0]
+            ground = arena.build_track(scenario).grounds[0]
             t = time.perf_counter()
             path = WheelCenterPath(ground, radius)
             after = time.perf_counter() - t

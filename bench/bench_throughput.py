@@ -58,7 +58,7 @@ def measure(name: str) -> dict[str, dict[str, float]]:
     full = spec.mjSTATE_FULLPHYSICS
     inputs = spec.mjSTATE_CTRL | spec.mjSTATE_QFRC_APPLIED | spec.mjSTATE_XFRC_APPLIED
 
-    def scn(controller: str, estimator: bool, *extra: str):
+    def scenario(controller: str, estimator: bool, *extra: str):
         return scenario_file.replace(
             base,
             [
@@ -100,12 +100,14 @@ def measure(name: str) -> dict[str, dict[str, float]]:
 
     out = {}
     for key, (controller, estimator) in RUNS.items():
-        runner.run(scn(controller, estimator, "duration=1.0"))  # warm-up
+        runner.run(scenario(controller, estimator, "duration=1.0"))  # warm-up
         start = time.process_time()
-        result = runner.run(scn(controller, estimator))
+        result = runner.run(scenario(controller, estimator))
         closed = time.process_time() - start
-        initial, controls, final, model = recorded(scn(controller, estimator))
-        model.dof_damping[:] = simulation.Simulation(scn(controller, estimator)).model.dof_damping
+        initial, controls, final, model = recorded(scenario(controller, estimator))
+        model.dof_damping[:] = simulation.Simulation(
+            scenario(controller, estimator)
+        ).model.dof_damping
         data = mujoco.MjData(model)
         start = time.process_time()
         states, _ = rollout.rollout(model, data, initial, controls[None], control_spec=inputs)

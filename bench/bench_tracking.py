@@ -47,7 +47,7 @@ from rover_sim.optics.video import (
     record,
     scene_model,
 )
-from rover_sim.scene import names, scenario, scenario_file
+from rover_sim.scene import config, names, scenario_file
 from rover_sim.sim import runner
 
 SCENARIO = {
@@ -57,7 +57,7 @@ SCENARIO = {
 }
 
 
-def with_effects(sc: scenario.Scenario, effects: set[str]) -> scenario.Scenario:
+def with_effects(sc: config.Scenario, effects: set[str]) -> config.Scenario:
     return scenario_file.replace(
         sc, [f"camera.{e}={'true' if e in effects else 'false'}" for e in EFFECTS]
     )
@@ -78,7 +78,7 @@ def table(header: list[str], rows: list[list[str]]) -> None:
     print()
 
 
-def calibration_rows(sc: scenario.Scenario, label: str) -> list[str]:
+def calibration_rows(sc: config.Scenario, label: str) -> list[str]:
     calib, seconds, _ = timed(lambda: calibrate(sc))
     model = scene_model(sc)
     data = mujoco.MjData(model)

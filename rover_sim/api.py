@@ -21,7 +21,7 @@ import numpy as np
 
 from rover_sim.analysis.replay import ReplayResult
 from rover_sim.scene import scenario_file
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 from rover_sim.sim.runner import RunResult
 from rover_sim.studies import outputs
 from rover_sim.studies.store import scalars
@@ -75,9 +75,9 @@ def run(
     from rover_sim.sim.controllers import check_controller
     from rover_sim.sim.runner import run as run_loop
 
-    scn = _scenario(scenario, [*overrides, f"controller.type={controller}", f"seed={seed}"])
-    check_controller(scn)
-    result = Run(run_loop(scn))
+    scenario = _scenario(scenario, [*overrides, f"controller.type={controller}", f"seed={seed}"])
+    check_controller(scenario)
+    result = Run(run_loop(scenario))
     if out is not None:
         result.write(out)
     return result
@@ -197,19 +197,19 @@ class Replay:
         from rover_sim.analysis import plots
 
         result = self.result
-        scn, log = result.scenario, result.log
+        scenario, log = result.scenario, result.log
         with outputs.StagedDir(outputs.check_out(folder, force, "folder")) as stage:
             files = {
                 **outputs.log_files(log),
                 "summary.json": outputs.json_bytes(result.summary),
-                "scenario.toml": scenario_file.dumps(scn).encode(),
+                "scenario.toml": scenario_file.dumps(scenario).encode(),
             }
             outputs.write_files(stage, files)
             times = plots.default_belief_times(log)
             drawn = [
-                plots.belief_sequence(log, scn, times, stage / "fig3_beliefs.png"),
-                plots.profile_vs_true({"smac": log}, scn.name, stage / "fig5_profile.png"),
-                plots.front_wheel_xz({"smac": log}, scn.name, stage / "fig6_front_wheel.png"),
+                plots.belief_sequence(log, scenario, times, stage / "fig3_beliefs.png"),
+                plots.profile_vs_true({"smac": log}, scenario.name, stage / "fig5_profile.png"),
+                plots.front_wheel_xz({"smac": log}, scenario.name, stage / "fig6_front_wheel.png"),
             ]
         return [Path(folder) / name for name in files] + [Path(folder) / p.name for p in drawn]
 
@@ -227,9 +227,9 @@ def replay(
     from rover_sim.analysis import recordings
     from rover_sim.analysis import replay as replay_mod
 
-    scn = _scenario(scenario, overrides)
-    recording = recordings.read(Path(log), scn.control_dt, topics)
-    result = Replay(replay_mod.replay(recording, scn, str(log)))
+    scenario = _scenario(scenario, overrides)
+    recording = recordings.read(Path(log), scenario.control_dt, topics)
+    result = Replay(replay_mod.replay(recording, scenario, str(log)))
     if out is not None:
         result.write(out)
     return result

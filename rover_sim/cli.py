@@ -38,15 +38,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rover_sim.sim.runner import run
     from rover_sim.studies import interrupts, outputs
 
-    scn = _load(args)
-    check_controller(scn)  # all input checked before anything is written,
-    scenario_file.sample(scn)  # the seed's draws included
-    default = Path("runs") / outputs.slug(f"{scn.name}_{scn.controller.type}_seed{scn.seed}")
+    scenario = _load(args)
+    check_controller(scenario)  # all input checked before anything is written,
+    scenario_file.sample(scenario)  # the seed's draws included
+    default = Path("runs") / outputs.slug(
+        f"{scenario.name}_{scenario.controller.type}_seed{scenario.seed}"
+    )
     out = outputs.check_out(default if args.out is None else args.out, args.force)
     stage = outputs.StagedDir(out)  # made now: an unusable --out fails before the run
     try:
         with interrupts.time_limit(_run_timeout(args)):
-            result = run(scn, progress=True)
+            result = run(scenario, progress=True)
             if args.video or args.track:
                 result = outputs.add_optical(result, stage.path, video=args.video, progress=True)
         interrupts.check()  # not a result written after a signal that was swallowed
@@ -58,7 +60,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     s = result.summary
     print(
-        f"{scn.name} [{scn.controller.type}, seed {scn.seed}]: success={s['success']} "
+        f"{scenario.name} [{scenario.controller.type}, seed {scenario.seed}]: "
+        f"success={s['success']} "
         f"slip_distance={s['slip_distance_m']:.3f} m energy={s['energy_J']:.2f} J "
         f"({s['real_time_factor']:.0f}x real time)"
     )
@@ -123,7 +126,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     run = _run_dir(args.run_dir)
     log = outputs.read_log(run)
-    scn = scenario_file.load(run / "scenario.toml")
+    scenario = scenario_file.load(run / "scenario.toml")
     out = Path(args.out or run)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
@@ -139,12 +142,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
             times = _numbers(args.times, "--times") or plots.default_belief_times(log)
             paths = [
                 plots.belief_sequence(
-                    log, scn, times, plots.figure_path(out, "fig3_beliefs", side), side
+                    log, scenario, times, plots.figure_path(out, "fig3_beliefs", side), side
                 )
                 for side in sides
             ]
         else:
-            paths = plots.comparison_figures({scn.controller.type: log}, scn.name, out, sides)
+            paths = plots.comparison_figures(
+                {scenario.controller.type: log}, scenario.name, out, sides
+            )
     except (ValueError, IndexError) as err:  # LogError included: an array it lacks
         raise UsageError(f"{run}/log.npz: inconsistent arrays ({err})") from None
     for p in paths:
@@ -214,16 +219,16 @@ def _after(result):
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from rover_sim.scene import scenario, scenario_file
+    from rover_sim.scene import config, scenario_file
     from rover_sim.sim.controllers import check_controller
     from rover_sim.studies import compare, figures
     from rover_sim.studies.store import mixed_versions
 
     controllers = _names(args.controllers, "--controllers")
     args.scenarios = _names(args.scenarios, "scenarios")
-    unknown = [c for c in controllers if not scenario.is_controller_type(c)]
+    unknown = [c for c in controllers if not config.is_controller_type(c)]
     if unknown:
-        allowed = ", ".join(scenario.SHIPPED_CONTROLLERS)
+        allowed = ", ".join(config.SHIPPED_CONTROLLERS)
         raise UsageError(f"--controllers: unknown {unknown}; allowed: {allowed} or MODULE:FACTORY")
     for name in args.scenarios:  # every controller named and built before any run
         for c in controllers:
@@ -415,10 +420,10 @@ def cmd_view(args: argparse.Namespace) -> int:
     from rover_sim import viewer
     from rover_sim.sim.controllers import check_controller
 
-    scn = _load(args)
-    check_controller(scn)
+    scenario = _load(args)
+    check_controller(scenario)
     try:
-        viewer.view(scn)
+        viewer.view(scenario)
     except viewer.NoDisplay as err:
         raise UsageError(
             f"view needs a display: {err}; rover-sim run --video renders off-screen"
@@ -881,7 +886,7 @@ def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from rover_sim.analysis.recordings import RecordingError
-    from rover_sim.scene.scenario import ScenarioError
+    from rover_sim.scene.config import ScenarioError
     from rover_sim.sim import progress
     from rover_sim.sim.simulation import SimulationError
     from rover_sim.studies.outputs import LogError, OutputError

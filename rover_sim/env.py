@@ -113,7 +113,7 @@ from dm_env import specs
 
 from rover_sim.optics.imaging import Renderer
 from rover_sim.scene import scenario_file
-from rover_sim.scene.scenario import RewardConfig, Scenario
+from rover_sim.scene.config import RewardConfig, Scenario
 from rover_sim.sim import metrics
 from rover_sim.sim.controllers import as_command
 from rover_sim.sim.motors import MODES
@@ -367,9 +367,9 @@ class RoverEnv(dm_env.Environment):
         return bool(cleared or tilt >= metrics.FLIP_PITCH)
 
     def _terminal_measurement(self) -> Measurement:
-        loop, scn = self._loop, self._loop.scenario
-        seed = np.random.SeedSequence(scn.seed, spawn_key=(STREAMS.index("terminal"),))
-        sensors = NoisySensors(scn.sensors, loop.sim, 1, seed)
+        loop, scenario = self._loop, self._loop.scenario
+        seed = np.random.SeedSequence(scenario.seed, spawn_key=(STREAMS.index("terminal"),))
+        sensors = NoisySensors(scenario.sensors, loop.sim, 1, seed)
         return sensors.measure(0, loop.sim.time, loop.sim.sense())
 
     @property
@@ -411,7 +411,7 @@ def load(
     input."""
     overrides = list(overrides) + ([] if seed is None else [f"seed={seed}"])
     if isinstance(scenario, Scenario):
-        scn = scenario_file.replace(scenario, overrides) if overrides else scenario
+        scenario = scenario_file.replace(scenario, overrides) if overrides else scenario
     else:
-        scn = scenario_file.load(scenario, overrides)
-    return RoverEnv(scn, camera=camera, reward=reward, mode=mode)
+        scenario = scenario_file.load(scenario, overrides)
+    return RoverEnv(scenario, camera=camera, reward=reward, mode=mode)

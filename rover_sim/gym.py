@@ -59,7 +59,7 @@ except ImportError:
 
 from rover_sim import env as rover_env
 from rover_sim.scene import scenario_file
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 
 NAMESPACE = "RoverSim"
 # The dm_env observation keys the Box holds, in its order.

@@ -20,7 +20,7 @@ import warnings
 import mujoco
 import numpy as np
 
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 from rover_sim.sim.controllers import make_controller
 from rover_sim.sim.runner import ClosedLoop, RunResult, command
 from rover_sim.sim.simulation import Simulation

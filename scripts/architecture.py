@@ -54,7 +54,7 @@ ROLES = {
     "interfaces": "the CLI, the Python API, the dm_env and Gymnasium environments, the viewer",
 }
 # Flat modules of older revisions, renamed when they moved into their layer.
-RENAMED = {"optics": "imaging", "terrain_geometry": "terrain"}
+RENAMED = {"optics": "imaging", "scenario": "config", "terrain_geometry": "terrain"}
 
 
 def _files(rev: str | None) -> dict[str, str]:
@@ -435,9 +435,7 @@ CHANGES = (
                 '    "slow": _slow,\n',
                 True,
             ),
-            Edit(
-                "rover_sim/scene/scenario.py", 'SHIPPED_CONTROLLERS = ("fixed", ', '"slow", ', True
-            ),
+            Edit("rover_sim/scene/config.py", 'SHIPPED_CONTROLLERS = ("fixed", ', '"slow", ', True),
             Edit("tests/test_controllers.py", "", _SLOW_TEST),
             Edit(
                 "docs/SPEC.md", "Shipped types: `fixed`, ", "`slow` (fixed, at half speed), ", True

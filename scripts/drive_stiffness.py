@@ -42,7 +42,7 @@ import numpy as np
 
 from rover_sim.analysis.stats import median_ci, paired_difference, proportion_ci
 from rover_sim.scene import arena, names, scenario_file
-from rover_sim.scene.scenario import DriveConfig, RoverConfig
+from rover_sim.scene.config import DriveConfig, RoverConfig
 from rover_sim.studies.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -66,8 +66,8 @@ def main() -> None:
     print("|" + "---|" * len(header))
     for name in names:
         overrides = [f"controller.type={args.controller}"] if args.controller else []
-        scn = scenario_file.load(name, overrides)
-        result = run(scn, seed=args.seed)
+        scenario = scenario_file.load(name, overrides)
+        result = run(scenario, seed=args.seed)
         if args.track:
             with tempfile.TemporaryDirectory() as tmp:
                 result = outputs.add_optical(result, Path(tmp), video=False)

@@ -29,8 +29,8 @@ import numpy as np
 from hypothesis import strategies as st
 
 from rover_sim import cli
-from rover_sim.scene import scenario, scenario_file
-from rover_sim.scene.scenario import ScenarioError
+from rover_sim.scene import config, scenario_file
+from rover_sim.scene.config import ScenarioError
 from rover_sim.scene.terrain import MAX_PROFILE_POINTS, MIN_X_GAP, TERRAINS
 
 
@@ -48,12 +48,12 @@ def _fields(cls: type) -> list[tuple[str, typing.Any, typing.Mapping]]:
 
 
 TOP = [
-    ("name", str, scenario.TOP_LIMITS["name"]),
-    ("description", str, scenario.TOP_LIMITS["description"]),
-    ("duration", float, scenario.TOP_LIMITS["duration"]),
-    ("seed", int, scenario.TOP_LIMITS["seed"]),
+    ("name", str, config.TOP_LIMITS["name"]),
+    ("description", str, config.TOP_LIMITS["description"]),
+    ("duration", float, config.TOP_LIMITS["duration"]),
+    ("seed", int, config.TOP_LIMITS["seed"]),
 ]
-SECTIONS = {name: _fields(cls) for name, cls in scenario.SECTIONS.items()}
+SECTIONS = {name: _fields(cls) for name, cls in config.SECTIONS.items()}
 TERRAIN_FIELDS = {kind: _fields(cls) for kind, cls in TERRAINS.items()}
 SHIPPED = [
     tomllib.loads(scenario_file.resolve_path(name).read_text())
@@ -356,16 +356,16 @@ def check_load(path: Path, sets: list[str]) -> tuple[str, float]:
     ``scenario_file.load`` took)."""
     start = time.perf_counter()
     try:
-        scn = scenario_file.load(path, sets)
+        scenario = scenario_file.load(path, sets)
     except ScenarioError as err:
         seconds = time.perf_counter() - start
         check_message(str(err), path)
         return "error", seconds
     seconds = time.perf_counter() - start
     resolved = path.with_name("resolved.toml")
-    resolved.write_text(scenario_file.dumps(scn))
+    resolved.write_text(scenario_file.dumps(scenario))
     again = scenario_file.load(resolved)
-    assert scenario_file.to_dict(again) == scenario_file.to_dict(scn)
+    assert scenario_file.to_dict(again) == scenario_file.to_dict(scenario)
     return "valid", seconds
 
 

@@ -221,9 +221,9 @@ def test_step_from_the_logged_ground():
 
 @pytest.mark.slow
 def test_control_step_times_of_a_short_smac_run():
-    scn = scenario_file.load("step_carpet", ["duration=0.2", "controller.type=smac"])
-    times = claims.control_step_times(scn)
-    assert times.shape == (scn.n_control_steps, 2)
+    scenario = scenario_file.load("step_carpet", ["duration=0.2", "controller.type=smac"])
+    times = claims.control_step_times(scenario)
+    assert times.shape == (scenario.n_control_steps, 2)
     assert (times >= 0).all() and times.sum() > 0
     with pytest.raises(ValueError, match="smac"):
         claims.control_step_times(scenario_file.load("step_carpet", ["duration=0.2"]))

@@ -19,16 +19,16 @@ SCENARIOS = scenario_file.shipped_names()
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_controller_completes_scenario_without_warnings(name, controller):
     result = run(scenario_file.load(name, [f"controller.type={controller}"]))  # raises on warnings
-    s, log, scn = result.summary, result.log, result.scenario
+    s, log, scenario = result.summary, result.log, result.scenario
     assert np.isfinite([s["slip_distance_m"], s["energy_J"]]).all()
     assert s["distance_m"] > 0.5
     # Every command within the controller's clip, [0, max_factor * speed / r], before the
     # heading hold's correction (+ on the left wheels, - on the right ones).
     correction = np.outer(log["heading_correction"], np.repeat([1.0, -1.0], 3))
     cmd = log["wheel_speed_cmd"] - correction
-    limit = scn.controller.max_factor * scn.rover.speed / rover_geometry().wheel_radius
+    limit = scenario.controller.max_factor * scenario.rover.speed / rover_geometry().wheel_radius
     assert np.isfinite(cmd).all() and cmd.min() >= -1e-9 and cmd.max() <= limit + 1e-9
-    if scn.runs_estimator:  # the estimator's errors are measured
+    if scenario.runs_estimator:  # the estimator's errors are measured
         assert np.isfinite([s["profile_rmse_m"], s["loc_rmse_m"]]).all()
 
 

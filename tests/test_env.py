@@ -51,13 +51,15 @@ class CameraConformanceTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
 
 @pytest.mark.parametrize("estimator", ["false", "true"])
 def test_fixed_policy_episode_is_the_fixed_run(estimator):
-    scn = scenario_file.load("step_carpet", [f"controller.estimator={estimator}", "duration=9"])
-    ref = run(scn)
-    env = rover_env.load(scn)
+    scenario = scenario_file.load(
+        "step_carpet", [f"controller.estimator={estimator}", "duration=9"]
+    )
+    ref = run(scenario)
+    env = rover_env.load(scenario)
     steps = episode(env, lambda ts: fixed_command(env))
     result = env.result()
     assert steps[-1].step_type is StepType.LAST and steps[-1].discount == 1.0  # truncated
-    assert len(steps) - 1 == scn.n_control_steps
+    assert len(steps) - 1 == scenario.n_control_steps
     for key in ("slip_distance_m", "energy_J", "max_abs_pitch_rad", "distance_m"):
         assert result.summary[key] == pytest.approx(ref.summary[key], rel=1e-12, abs=1e-12), key
     assert result.summary["success"] == ref.summary["success"]
@@ -73,14 +75,14 @@ def test_fixed_policy_episode_is_the_fixed_run(estimator):
 
 
 def test_episode_terminates_when_the_back_wheels_clear_the_step():
-    scn = scenario_file.load("step_carpet", QUICK)
-    ref = run(scn)
-    env = rover_env.load(scn)
+    scenario = scenario_file.load("step_carpet", QUICK)
+    ref = run(scenario)
+    env = rover_env.load(scenario)
     steps = episode(env, lambda ts: fixed_command(env))
     result = env.result()
     assert steps[-1].step_type is StepType.LAST and steps[-1].discount == 0.0
     k = len(steps) - 1
-    assert k < scn.n_control_steps
+    assert k < scenario.n_control_steps
     assert result.summary["success"] and ref.summary["success"]
     assert result.summary["traverse_time_s"] == ref.summary["traverse_time_s"]
     # The last logged instant is the first with the back wheels a radius past the step.
@@ -91,8 +93,8 @@ def test_episode_terminates_when_the_back_wheels_clear_the_step():
 
 
 def test_rewards_add_up_to_the_run_integrals():
-    scn = scenario_file.load("step_carpet", [*QUICK, "duration=9"])
-    env = rover_env.load(scn)
+    scenario = scenario_file.load("step_carpet", [*QUICK, "duration=9"])
+    env = rover_env.load(scenario)
     start = env.reset()
     x0 = env.ground_truth().wheel_center[[1, 4], 0].mean()
     assert env.ground_truth().t == 0.0 and not env.ground_truth().slip_distance.any()
@@ -102,11 +104,11 @@ def test_rewards_add_up_to_the_run_integrals():
         rewards.append(ts.reward)
     s = env.result().summary
     progress = env.ground_truth().wheel_center[[1, 4], 0].mean() - x0
-    w = scn.reward
+    w = scenario.reward
     expected = progress - w.slip * s["slip_distance_m"] - w.energy * s["energy_J"]
     assert sum(rewards) == pytest.approx(expected, abs=1e-12)
     assert env.ground_truth().slip_distance.sum() == pytest.approx(s["slip_distance_m"], 1e-12)
-    assert env.ground_truth().t == pytest.approx(scn.duration)
+    assert env.ground_truth().t == pytest.approx(scenario.duration)
 
 
 def test_custom_reward_gets_the_step_terms():

@@ -33,11 +33,11 @@ def test_ray_heights_by_hand():
 
 def flat_run(*overrides, seed=0):
     """3 s on the flat carpet before step_carpet's step, the sensor on."""
-    scn = scenario_file.load(
+    scenario = scenario_file.load(
         "step_carpet",
         ["duration=3.0", "controller.estimator=false", "sensors.ground_speed=true", *overrides],
     )
-    return run(scn, seed=seed)
+    return run(scenario, seed=seed)
 
 
 def test_readings_track_the_chassis_within_counts_and_noise():

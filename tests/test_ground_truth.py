@@ -89,9 +89,9 @@ def test_wheel_rolling_over_a_tilting_bogie_does_not_slip(sim):
 
 def _load_step_response(corner: float) -> np.ndarray:
     overrides = [*FLAT, "duration=5", f"rover.drive.speed_corner={corner}"]
-    scn = scenario_file.load("step_carpet", [*overrides, "sensors.encoder_ticks=0"])
-    loop = ClosedLoop(scn)
-    controller = make_controller(scn, loop.sim, loop.paths)
+    scenario = scenario_file.load("step_carpet", [*overrides, "sensors.encoder_ticks=0"])
+    loop = ClosedLoop(scenario)
+    controller = make_controller(scenario, loop.sim, loop.paths)
     dof = _dof(loop.sim, "wheel_middle_left")
     while not loop.done:
         if loop.k == 150:  # t = 3 s: a 0.5 N m load on the middle left wheel
@@ -115,7 +115,7 @@ def test_fixed_speed_rover_climbs_the_carpet_step_at_every_speed(speed):
     among them) put the fixed rover on its tipping point, where the 50 s run at 0.03 m/s
     stalls at the face and the 35 s one climbs (issue 21: the model's margin)."""
     duration = 1.2 / speed + 10.0
-    scn = scenario_file.load(
+    scenario = scenario_file.load(
         "step_carpet",
         [
             "controller.estimator=false",
@@ -124,17 +124,17 @@ def test_fixed_speed_rover_climbs_the_carpet_step_at_every_speed(speed):
             "randomize.enabled=false",
         ],
     )
-    assert run(scn).summary["success"]
+    assert run(scenario).summary["success"]
 
 
 def test_energy_equals_work_against_a_constant_pull():
     """Steady driving on flat carpet while a constant force F pulls the chassis back: the
     motors' work is F times the distance plus what the wheel-joint damping dissipates."""
     pull, speed = 6.0, 0.03
-    scn = scenario_file.load("step_carpet", [*FLAT, "duration=6", f"rover.speed={speed}"])
-    loop = ClosedLoop(scn)
+    scenario = scenario_file.load("step_carpet", [*FLAT, "duration=6", f"rover.speed={speed}"])
+    loop = ClosedLoop(scenario)
     sim = loop.sim
-    controller = make_controller(scn, sim, loop.paths)
+    controller = make_controller(scenario, sim, loop.paths)
     sim.data.xfrc_applied[sim.chassis_id, 0] = -pull
     c, h = sim.model.dof_damping[sim.drive.dof], sim.model.opt.timestep
     damping = 0.0
@@ -149,8 +149,8 @@ def test_energy_equals_work_against_a_constant_pull():
 
 def test_log_rows_pair_a_command_with_the_torque_it_caused():
     """A command step at row k shows its torque response in row k, not k + 1."""
-    scn = scenario_file.load("step_carpet", [*FLAT, "duration=2"])
-    loop = ClosedLoop(scn)
+    scenario = scenario_file.load("step_carpet", [*FLAT, "duration=2"])
+    loop = ClosedLoop(scenario)
     while not loop.done:
         loop.observe()
         loop.advance(np.full(6, 3.0 if loop.k == 60 else 0.0))
@@ -177,9 +177,9 @@ def test_a_wheel_below_the_ground_is_a_simulation_error(sim):
 
 def test_failure_while_settling_names_its_negative_time():
     soft = ["ground.dmin=0.01", "ground.dmax=0.01", "controller.estimator=false"]
-    scn = scenario_file.load("step_carpet", [*soft, "sim.settle_time=6"])
+    scenario = scenario_file.load("step_carpet", [*soft, "sim.settle_time=6"])
     with pytest.raises(SimulationError, match=r"t = -\d\.\d+ s"):
-        run(scn)
+        run(scenario)
 
 
 def test_obstacle_extent_is_where_the_ground_leaves_and_regains_its_level():
@@ -190,14 +190,14 @@ def test_obstacle_extent_is_where_the_ground_leaves_and_regains_its_level():
 
 def test_profile_bump_far_before_the_end_of_its_points_can_succeed():
     pts = [[0.0, 0.0], [0.5, 0.0], [0.5, 0.02], [0.6, 0.02], [0.6, 0.0], [4.0, 0.0]]
-    scn = scenario_file.from_dict(
+    scenario = scenario_file.from_dict(
         {
             "duration": 36.0,
             "terrain": {"type": "profile", "points": pts},
             "controller": {"estimator": False},
         }
     )
-    s = run(scn).summary
+    s = run(scenario).summary
     assert s["obstacle_extent_m"] == [0.5, 0.6]
     assert s["success"]
 
@@ -218,8 +218,10 @@ def test_path_tangents_are_unit_vectors_everywhere_on_smooth_terrains():
     """The slip metric's v_t: a near-duplicate path vertex once gave a 0.02-long tangent
     at the hill's end, and 15 mm/s of slip where the contact points showed none."""
     for name in ("hill_wood", "smooth_step_wood", "stones_sand", "step_carpet"):
-        scn = scenario_file.load(name)
-        path = WheelCenterPath(arena.build_track(scn).grounds[0], rover_geometry().wheel_radius)
+        scenario = scenario_file.load(name)
+        path = WheelCenterPath(
+            arena.build_track(scenario).grounds[0], rover_geometry().wheel_radius
+        )
         x = np.linspace(path.points[0, 0], path.points[-1, 0], 200_001)
         pts = np.column_stack([x, path.height(x) + 1e-5])
         _, tangent, _ = path.nearest(pts)

@@ -68,7 +68,7 @@ def test_a_one_sided_step_built_as_a_heightmap_is_crossed(tmp_path):
     x = np.linspace(0.4, 1.0, 61)  # a 4 cm step at x = 0.6 m, 1 cm long
     file = _write(tmp_path / "map.npy", np.tile(np.where(x > 0.6 + 1e-9, 0.04, 0.0), (41, 1)))
     terrain = {"type": "heightmap", "file": file, "x0": 0.4, "length": 0.6, "width": 0.8}
-    scn = scenario_file.from_dict(
+    scenario = scenario_file.from_dict(
         {
             "duration": 18.0,
             "terrain": terrain,
@@ -77,7 +77,7 @@ def test_a_one_sided_step_built_as_a_heightmap_is_crossed(tmp_path):
             "randomize": {"enabled": False},
         }
     )
-    summary = run(scn).summary
+    summary = run(scenario).summary
     assert summary["obstacle_extent_m"] == pytest.approx([0.6, 0.61])
     assert summary["success"], summary["obstacle_extent_m"]
     assert summary["traverse_time_s"] is not None
@@ -195,13 +195,15 @@ def test_the_map_is_read_once_and_a_swapped_file_changes_nothing(tmp_path):
     rewritten (or replaced by garbage) during a run neither changes nor breaks it."""
     heights = np.linspace(0.0, 0.03, 5 * 6).reshape(5, 6)
     file = _write(tmp_path / "map.npy", heights)
-    scn = scenario_file.from_dict({"terrain": {"type": "heightmap", "file": file, "width": 0.6}})
+    scenario = scenario_file.from_dict(
+        {"terrain": {"type": "heightmap", "file": file, "width": 0.6}}
+    )
     _write(tmp_path / "map.npy", np.full((3, 3), 0.5))
-    np.testing.assert_array_equal(scn.terrain.heights(), heights)
+    np.testing.assert_array_equal(scenario.terrain.heights(), heights)
     (tmp_path / "map.npy").write_bytes(b"not a map")
-    np.testing.assert_array_equal(scn.terrain.heights(), heights)
-    assert scn.terrain.section((-0.3, 0.3))[:, 1].max() == pytest.approx(0.03)
-    arena.build(scn)  # reads no file: a garbage map.npy would fail it otherwise
+    np.testing.assert_array_equal(scenario.terrain.heights(), heights)
+    assert scenario.terrain.section((-0.3, 0.3))[:, 1].max() == pytest.approx(0.03)
+    arena.build(scenario)  # reads no file: a garbage map.npy would fail it otherwise
 
 
 cli = cli_runner.run
@@ -212,12 +214,12 @@ def test_a_rewritten_map_makes_a_new_run_in_a_sweep(tmp_path):
     """The run id hashes the map's bytes, not its path: the same sweep rerun skips its run
     while the map is unchanged and runs it again once map.npy is rewritten."""
     _write(tmp_path / "map.npy", np.zeros((5, 6)))
-    (tmp_path / "scn.toml").write_text(
+    (tmp_path / "scenario.toml").write_text(
         'name = "hmap"\nduration = 0.5\n[terrain]\ntype = "heightmap"\nfile = "map.npy"\n'
         "x0 = 0.5\nlength = 0.5\nwidth = 0.6\n"
     )
     (tmp_path / "study.toml").write_text(
-        f'scenarios = ["{tmp_path / "scn.toml"}"]\ncontrollers = ["fixed"]\nseeds = 1\n'
+        f'scenarios = ["{tmp_path / "scenario.toml"}"]\ncontrollers = ["fixed"]\nseeds = 1\n'
     )
     args = ("sweep", "study.toml", "--out", "out", "--jobs", "1")
     first = cli(*args, cwd=tmp_path)
@@ -281,10 +283,10 @@ def test_a_hostile_map_file_is_one_line_exit_2_before_any_allocation(tmp_path, c
     assert time.perf_counter() - start < 0.2
     assert reason in str(err.value) and str(tmp_path / name) in str(err.value)
     assert "\n" not in str(err.value)
-    (tmp_path / "scn.toml").write_text(
+    (tmp_path / "scenario.toml").write_text(
         f'[terrain]\ntype = "heightmap"\nfile = "{name}"\nwidth = 0.6\nmax_height = 0.05\n'
     )
-    p = cli("run", "scn.toml", "--out", "out", cwd=tmp_path)
+    p = cli("run", "scenario.toml", "--out", "out", cwd=tmp_path)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and reason in lines[0] and name in lines[0], p.stderr

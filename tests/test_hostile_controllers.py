@@ -128,10 +128,10 @@ def test_a_sweep_run_that_hangs_is_one_failed_row_naming_the_limit(hostile, tmp_
 
 
 def test_a_factory_cannot_take_the_signals_away(hostile):
-    scn = scenario_file.load("step_carpet", [f"controller.type={hostile}:takes_the_signals"])
+    scenario = scenario_file.load("step_carpet", [f"controller.type={hostile}:takes_the_signals"])
     with interrupts.as_exception():
         handler = signal.getsignal(signal.SIGTERM)
-        controllers.check_controller(scn)
+        controllers.check_controller(scenario)
         assert signal.getsignal(signal.SIGTERM) is handler
         assert signal.getsignal(signal.SIGINT) is handler
         assert signal.pthread_sigmask(signal.SIG_BLOCK, ()) == set()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from dm_control import mjcf
 
-from rover_sim.scene import arena, names, scenario, scenario_file
+from rover_sim.scene import arena, config, names, scenario_file
 from rover_sim.scene.geometry import follow_couplings, read_geometry
 from rover_sim.sim.simulation import Simulation
 from smac.kinematics import back_relative, front_relative, mount_pitch
@@ -21,7 +21,7 @@ _JOINT_EQ = mujoco.mjtEq.mjEQ_JOINT
 _EQ_ROWS = mujoco.mjtConstraint.mjCNSTR_EQUALITY
 
 
-def _config(suspension: str, **rover) -> scenario.Scenario:
+def _config(suspension: str, **rover) -> config.Scenario:
     return scenario_file.from_dict(
         {
             "duration": 1.0,
@@ -248,18 +248,18 @@ def _wheel_contact_forces(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
 def _load_transfer(suspension: str):
     """The rover on flat carpet driving at its speed, pulled back on the chassis by F:
     slopes over F of (N_front - N_middle) and of (T_front + T_middle), per side."""
-    scn = _config(suspension)
-    sim = Simulation(scn)
+    scenario = _config(suspension)
+    sim = Simulation(scenario)
     sim.settle(250)
-    cmd = np.full(6, scn.rover.speed / sim.geometry.wheel_radius)
+    cmd = np.full(6, scenario.rover.speed / sim.geometry.wheel_radius)
     pulls = np.array([0.0, 6.0, 12.0])
     rows = []
     for pull in pulls:
         sim.data.xfrc_applied[sim.chassis_id, 0] = -pull
         samples = []
-        for k in range(int(1.5 / scn.control_dt)):
-            sim.step(cmd, scn.substeps)
-            if k * scn.control_dt >= 0.75:  # past the transient
+        for k in range(int(1.5 / scenario.control_dt)):
+            sim.step(cmd, scenario.substeps)
+            if k * scenario.control_dt >= 0.75:  # past the transient
                 samples.append(_wheel_contact_forces(sim))
         rows.append(np.mean(samples, axis=0))
     normal, traction = np.array(rows).transpose(1, 0, 2)  # (2, pulls, 6)

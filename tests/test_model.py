@@ -6,7 +6,7 @@ import pytest
 
 from rover_sim.scene import names, scenario_file
 from rover_sim.scene.arena import MODEL_PATH
-from rover_sim.scene.scenario import DriveConfig
+from rover_sim.scene.config import DriveConfig
 from rover_sim.sim.simulation import Simulation
 from smac.measurement import WHEELS
 
@@ -127,9 +127,9 @@ def test_hinge_variant_is_the_first_model():
 @pytest.mark.parametrize("suspension", SUSPENSIONS)
 @pytest.mark.parametrize("path", SCENARIOS)
 def test_every_scenario_compiles_and_steps_under_random_controls(path, suspension):
-    scn = scenario_file.load(path, [f"rover.suspension={suspension}"])
-    sim = Simulation(scn)
+    scenario = scenario_file.load(path, [f"rover.suspension={suspension}"])
+    sim = Simulation(scenario)
     rng = np.random.default_rng(0)
-    for _ in range(int(1.0 / scn.control_dt)):
-        sim.step(rng.uniform(-2, 2, 6), scn.substeps)  # raises on any MuJoCo warning
+    for _ in range(int(1.0 / scenario.control_dt)):
+        sim.step(rng.uniform(-2, 2, 6), scenario.substeps)  # raises on any MuJoCo warning
     assert np.isfinite(sim.data.qpos).all()

@@ -12,7 +12,7 @@ import pytest
 
 from rover_sim import cli
 from rover_sim.scene import arena, names
-from rover_sim.scene.scenario import DriveConfig, RoverConfig
+from rover_sim.scene.config import DriveConfig, RoverConfig
 from rover_sim.sim.motors import WheelDrive
 
 # The catalogue's figures, written out here rather than read from DriveConfig.

@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rover_sim.scene import scenario, scenario_file
+from rover_sim.scene import config, scenario_file
 from rover_sim.sim.noise import STREAMS, noise_stream
 from rover_sim.sim.sensors import NoisySensors
 from rover_sim.sim.simulation import Simulation
@@ -41,7 +41,7 @@ def _noise(sensors: NoisySensors) -> dict[str, np.ndarray]:
 )
 def test_one_source_changed_leaves_the_others_noise_as_it_was(sim, change):
     base = dataclasses.replace(
-        scenario.SensorConfig(), pitch_noise=1e-3, bogie_noise=1e-3, rate_noise=0.01,
+        config.SensorConfig(), pitch_noise=1e-3, bogie_noise=1e-3, rate_noise=0.01,
         roll_noise=1e-3, yaw_rate_noise=1e-3,
     )  # fmt: skip
     before = _noise(NoisySensors(base, sim, N, np.random.SeedSequence(7)))

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from rover_sim import cli
-from rover_sim.scene import arena, materials, names, randomize, scenario, scenario_file
-from rover_sim.scene.scenario import ScenarioError
+from rover_sim.scene import arena, config, materials, names, randomize, scenario_file
+from rover_sim.scene.config import ScenarioError
 from rover_sim.sim.runner import ClosedLoop, run
 from rover_sim.studies import outputs, sweep
 from rover_sim.studies.store import Store
@@ -56,25 +56,25 @@ def test_dotted_keys_quoted_or_nested_are_the_same_entry(tmp_path):
     assert (
         a
         == b
-        == scenario.Randomize(
+        == config.Randomize(
             True,
             (
-                scenario.Spread("ground.friction", 5.0, True),
-                scenario.Spread("ground.soil.kc", 2.0, False),
+                config.Spread("ground.friction", 5.0, True),
+                config.Spread("ground.soil.kc", 2.0, False),
             ),
         )
     )
 
 
 def test_a_table_without_enabled_is_on_and_no_table_is_none(tmp_path):
-    assert scenario_file.load(write(tmp_path, "[randomize]")).randomize == scenario.Randomize()
+    assert scenario_file.load(write(tmp_path, "[randomize]")).randomize == config.Randomize()
     assert scenario_file.load(write(tmp_path, "")).randomize is None
 
 
 def test_relative_is_a_share_of_the_resolved_value_absolute_is_in_units():
-    scn = scenario_file.load("step_carpet", ["randomize.terrain.x=0.03"])
-    spreads = {s.key: s for s in scn.randomize.spreads}
-    friction = randomize.fields(scn)["ground.friction"][0]  # carpet's preset: not in the file
+    scenario = scenario_file.load("step_carpet", ["randomize.terrain.x=0.03"])
+    spreads = {s.key: s for s in scenario.randomize.spreads}
+    friction = randomize.fields(scenario)["ground.friction"][0]  # carpet's preset: not in the file
     assert friction == materials.MATERIALS["carpet"].friction
     assert spreads["ground.friction"].width(friction) == pytest.approx(0.05 * friction)
     assert spreads["terrain.x"].width(0.5) == 0.03
@@ -135,8 +135,10 @@ def test_a_table_that_is_not_one_is_refused(tmp_path):
 
 def test_set_gives_and_replaces_entries_in_either_spelling(tmp_path):
     path = write(tmp_path, '[randomize]\n"ground.friction" = "5%"')  # quoted in the file
-    scn = scenario_file.load(path, ["randomize.ground.friction=10%", "randomize.terrain.x=0.01"])
-    assert {s.key: s.text() for s in scn.randomize.spreads} == {
+    scenario = scenario_file.load(
+        path, ["randomize.ground.friction=10%", "randomize.terrain.x=0.01"]
+    )
+    assert {s.key: s.text() for s in scenario.randomize.spreads} == {
         "ground.friction": "10%",
         "terrain.x": 0.01,
     }
@@ -195,13 +197,13 @@ def test_draws_stay_within_their_bands_and_fill_them():
     values = {s.key: [] for s in base.randomize.spreads}
     seeds = range(300)
     for seed in seeds:
-        scn, drawn = scenario_file.sample(dataclasses.replace(base, seed=seed))
-        assert scn.randomize is None and list(drawn) == sorted(values)
+        scenario, drawn = scenario_file.sample(dataclasses.replace(base, seed=seed))
+        assert scenario.randomize is None and list(drawn) == sorted(values)
         for key, value in drawn.items():
             values[key].append(value)
-        assert scn.terrain.x == drawn["terrain.x"]
-        assert scn.ground.surface().soil.kphi == drawn["ground.soil.kphi"]
-        assert scn.rover.chassis_mass == drawn["rover.chassis_mass"]
+        assert scenario.terrain.x == drawn["terrain.x"]
+        assert scenario.ground.surface().soil.kphi == drawn["ground.soil.kphi"]
+        assert scenario.rover.chassis_mass == drawn["rover.chassis_mass"]
     for spread in base.randomize.spreads:
         center = targets[spread.key][0]
         width = spread.width(center)
@@ -221,11 +223,11 @@ def test_a_seed_whose_draws_break_a_check_is_a_scenario_error(tmp_path):
     later seed's bad draw is that run's failed row, naming the seed and the check, before
     any of its physics."""
     sets = ["terrain.x=0.34", "randomize.terrain.x=0.04"]
-    scn = scenario_file.load("step_carpet", sets)
+    scenario = scenario_file.load("step_carpet", sets)
     errors = []
     for seed in range(10):
         try:
-            scenario_file.sample(dataclasses.replace(scn, seed=seed))
+            scenario_file.sample(dataclasses.replace(scenario, seed=seed))
         except ScenarioError as err:
             errors.append(str(err))
     assert errors and errors[0].startswith("step_carpet [randomize, seed ")
@@ -258,13 +260,13 @@ def test_disabled_or_no_table_is_the_unrandomized_run_bit_for_bit(tmp_path):
 
 
 def test_a_seed_reruns_bit_for_bit_and_its_folder_reruns_to_its_summary(tmp_path):
-    scn = scenario_file.load("step_carpet", [*QUICK, "seed=3"])
-    first = run(scn)
-    assert figures(run(scn).summary) == figures(first.summary)
+    scenario = scenario_file.load("step_carpet", [*QUICK, "seed=3"])
+    first = run(scenario)
+    assert figures(run(scenario).summary) == figures(first.summary)
     drawn = first.summary["randomized"]
-    assert sorted(drawn) == sorted(s.key for s in scn.randomize.spreads)
+    assert sorted(drawn) == sorted(s.key for s in scenario.randomize.spreads)
     assert first.sampled.ground.friction == drawn["ground.friction"]
-    assert first.scenario is scn
+    assert first.scenario is scenario
     outputs.write_run(first, tmp_path)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["randomized"] == drawn
@@ -312,8 +314,8 @@ def test_a_changed_half_width_is_a_new_run_id():
     assert len({job.run_id for job in sweep.plan(grid)}) == 2
 
 
-def chassis(scn: scenario.Scenario) -> tuple[float, np.ndarray, np.ndarray]:
-    scene = arena.build(scn)
+def chassis(scenario: config.Scenario) -> tuple[float, np.ndarray, np.ndarray]:
+    scene = arena.build(scenario)
     model = mujoco.MjModel.from_xml_string(scene.to_xml_string(), scene.get_assets())
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, names.scoped(names.CHASSIS))
     return float(model.body_mass[body]), model.body_ipos[body].copy(), model.body_inertia[body]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from rover_sim.scene import names, scenario, scenario_file
+from rover_sim.scene import config, names, scenario_file
 from rover_sim.sim.runner import ClosedLoop
 from rover_sim.sim.sensors import NoisySensors
 from rover_sim.sim.simulation import Simulation, rpy_from_quat
@@ -80,14 +80,14 @@ def test_imu_noise_is_configurable_and_seeded(sim):
     sd = sim.data.sensordata.copy()
     truth = sim.readouts(sd)
     n = 4000
-    config = dataclasses.replace(scenario.SensorConfig(), roll_noise=0.01, yaw_rate_noise=0.002)
-    sensors = NoisySensors(config, sim, n, np.random.SeedSequence(3))
+    noise = dataclasses.replace(config.SensorConfig(), roll_noise=0.01, yaw_rate_noise=0.002)
+    sensors = NoisySensors(noise, sim, n, np.random.SeedSequence(3))
     roll = np.array([sensors.measure(k, 0.0, sd).roll for k in range(n)]) - truth.imu_roll
     rate = np.array([sensors.measure(k, 0.0, sd).yaw_rate for k in range(n)])
     rate -= truth.imu_yaw_rate
     assert roll.std() == pytest.approx(0.01, rel=0.05) and abs(roll.mean()) < 1e-3
     assert rate.std() == pytest.approx(0.002, rel=0.05) and abs(rate.mean()) < 2e-4
-    quiet = dataclasses.replace(config, roll_noise=0.0, yaw_rate_noise=0.0, dropout=0.5)
+    quiet = dataclasses.replace(noise, roll_noise=0.0, yaw_rate_noise=0.0, dropout=0.5)
     sensors = NoisySensors(quiet, sim, n, np.random.SeedSequence(3))
     meas = [sensors.measure(k, 0.0, sd) for k in range(n)]
     roll = np.array([m.roll for m in meas])

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rover_sim.scene import materials, rover_model, scenario, scenario_file, terrain
-from rover_sim.scene.scenario import ScenarioError
+from rover_sim.scene import config, materials, rover_model, scenario_file, terrain
+from rover_sim.scene.config import ScenarioError
 from rover_sim.scene.terrain import MAX_PROFILE_POINTS
 
 SHIPPED = [scenario_file.SCENARIO_DIR / f"{name}.toml" for name in scenario_file.shipped_names()]
@@ -238,7 +238,7 @@ def test_values_in_messages_are_short():
 
 def test_every_numeric_field_is_bounded():
     """Memory and time of a run stay bounded only if every number has both limits."""
-    classes = [*scenario.SECTIONS.values(), *terrain.TERRAINS.values()]
+    classes = [*config.SECTIONS.values(), *terrain.TERRAINS.values()]
     unbounded = [
         f"{cls.__name__}.{f.name}"
         for cls in classes
@@ -246,7 +246,7 @@ def test_every_numeric_field_is_bounded():
         if typing.get_type_hints(cls)[f.name] in (int, float)
         and not {"min", "max"} <= set(f.metadata)
     ]
-    unbounded += [k for k, meta in scenario.TOP_LIMITS.items() if meta.keys() == set()]
+    unbounded += [k for k, meta in config.TOP_LIMITS.items() if meta.keys() == set()]
     assert not unbounded
 
 

@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rover_sim import cli
-from rover_sim.scene import scenario, scenario_file
+from rover_sim.scene import config, scenario_file
 
 # Deterministic in CI; the script explores at random.
 FUZZ = settings(
@@ -42,7 +42,7 @@ def test_override_errors_on_a_valid_file_name_set(name, sets):
     path = scenario_file.resolve_path(name)
     try:
         scenario_file.load(path, sets)
-    except scenario.ScenarioError as err:
+    except config.ScenarioError as err:
         assert str(err).startswith("--set "), str(err)
 
 

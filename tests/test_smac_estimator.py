@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from rover_sim.scene import arena
+from rover_sim.scene.config import RoverConfig
 from rover_sim.scene.geometry import read_geometry, rover_geometry
-from rover_sim.scene.scenario import RoverConfig
 from smac.estimator import EstimatorParams, SmacEstimator, WheelOdometry
 from smac.kinematics import absolute_wheel_angle, mount_pitch, path_z, place_on_path
 from smac.localization import motion_kernel

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rover_sim.scene import arena, names
+from rover_sim.scene.config import RoverConfig
 from rover_sim.scene.geometry import follow_couplings, read_geometry, rover_geometry
-from rover_sim.scene.scenario import RoverConfig
 from smac.kinematics import (
     absolute_wheel_angle,
     back_relative,

@@ -10,8 +10,8 @@ import pytest
 from scipy.integrate import quad
 
 from rover_sim.scene import arena, materials, names, scenario_file, soil
+from rover_sim.scene.config import ScenarioError
 from rover_sim.scene.materials import SAND, SLACK_SAND
-from rover_sim.scene.scenario import ScenarioError
 from rover_sim.sim.simulation import Simulation
 from rover_sim.studies.rig import rover_wheel
 
@@ -200,9 +200,9 @@ def test_soil_surface_marks_soil_segments():
 
 
 def test_soil_segments_of_the_scenarios():
-    scn = scenario_file.load("step_sand")
-    ground = arena.build_track(scn).grounds[0]
-    mask = arena.soil_segments(scn, ground)
+    scenario = scenario_file.load("step_sand")
+    ground = arena.build_track(scenario).grounds[0]
+    mask = arena.soil_segments(scenario, ground)
     kinds = arena.segment_kinds(ground)
     assert mask.any()
     assert all(m == (k == "ground") for m, k in zip(mask, kinds))
@@ -215,8 +215,8 @@ def test_soil_segments_of_the_scenarios():
         arena.soil_segments(sand_step, arena.build_track(sand_step).grounds[0])
 
 
-def compiled(scn):
-    scene = arena.build(scn)
+def compiled(scenario):
+    scene = arena.build(scenario)
     return mujoco.MjModel.from_xml_string(scene.to_xml_string(), scene.get_assets())
 
 
@@ -239,11 +239,11 @@ def test_wheels_have_no_contact_with_soil_but_with_rigid_obstacles():
     assert carpet.nexclude == 0
 
 
-def rover_on_soil(scn):
+def rover_on_soil(scenario):
     """The rover on soil as a run steps it (``Simulation``: the soil's wrench applied
     between mj_step1 and mj_step2 of every physics step, the PI wheel drives); ``run``
     returns qvel at every physics step."""
-    sim = Simulation(scn)
+    sim = Simulation(scenario)
     rows = []
     sim.step_hooks.append(lambda s: rows.append(s.data.qvel.copy()))
 
@@ -265,8 +265,8 @@ def test_rover_rolls_smoothly_on_firm_soil(speed):
     this test is about."""
     overrides = ["ground.soil.K=0.003", "ground.soil.phi=0.66", "rover.suspension=hinge"]
     # the brick 10 cm further on than the scenario's: the front wheel stays on the flat
-    scn = scenario_file.load("step_sand", [*overrides, "terrain.x=0.5"])
-    model, data, forces, run = rover_on_soil(scn)
+    scenario = scenario_file.load("step_sand", [*overrides, "terrain.x=0.5"])
+    model, data, forces, run = rover_on_soil(scenario)
     run(1.5, 0.0)  # put down on soil and held, the rover sinks in and rocks to rest
     x0 = data.qpos[0]
     at_rest = run(2.0, 0.0)
@@ -283,24 +283,24 @@ def test_rover_rolls_smoothly_on_firm_soil(speed):
 
 
 def test_ground_soil_table_overrides_the_preset_key_by_key(tmp_path):
-    scn = scenario_file.load("step_sand", ["ground.soil.K=0.02", "ground.soil.n1=0.2"])
-    model = scn.ground.surface().soil
+    scenario = scenario_file.load("step_sand", ["ground.soil.K=0.02", "ground.soil.n1=0.2"])
+    model = scenario.ground.surface().soil
     assert (model.K, model.n1) == (0.02, 0.2)
     assert dataclasses.replace(model, K=SAND.K, n1=SAND.n1) == SAND
     # The resolved file spells out the whole table and reloads to the same scenario.
     out = tmp_path / "resolved.toml"
-    out.write_text(scenario_file.dumps(scn))
+    out.write_text(scenario_file.dumps(scenario))
     assert "[ground.soil]" in out.read_text()
-    assert scenario_file.to_dict(scenario_file.load(out)) == scenario_file.to_dict(scn)
+    assert scenario_file.to_dict(scenario_file.load(out)) == scenario_file.to_dict(scenario)
     # No soil, no table.
     assert "[ground.soil]" not in scenario_file.dumps(scenario_file.load("step_carpet"))
 
 
 def test_a_full_soil_table_makes_any_ground_soil():
     table = {k: v for k, v in SAND.as_table().items() if k in ("n", "kc", "kphi", "c", "phi", "K")}
-    scn = scenario_file.from_dict({"ground": {"material": "wood", "soil": table}})
-    assert scn.ground.surface().soil == SAND
-    assert scn.ground.surface().friction == materials.MATERIALS["wood"].friction
+    scenario = scenario_file.from_dict({"ground": {"material": "wood", "soil": table}})
+    assert scenario.ground.surface().soil == SAND
+    assert scenario.ground.surface().friction == materials.MATERIALS["wood"].friction
 
 
 @pytest.mark.parametrize(

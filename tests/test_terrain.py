@@ -91,8 +91,8 @@ def test_stones_are_seeded_and_irregular():
 
 
 def test_simulated_wheel_follows_true_path_where_not_slipping():
-    scn = scenario_file.load("step_carpet", ["duration=14"])  # the front wheels climb the step
-    result = run(scn)
+    scenario = scenario_file.load("step_carpet", ["duration=14"])  # the front wheels climb the step
+    result = run(scenario)
     log = result.log
     path = WheelCenterPath(log["ground"], R)
     dist, _, _ = path.nearest(log["wheel_center_true"])

@@ -83,8 +83,8 @@ def test_export_store_as_csv(tmp_path, capsys, where):
 
 
 def test_the_log_schema_names_every_array_and_qpos(tmp_path):
-    scn = scenario_file.load("step_carpet", ["duration=0.1", "controller.type=smac"])
-    result = run(scn)
+    scenario = scenario_file.load("step_carpet", ["duration=0.1", "controller.type=smac"])
+    result = run(scenario)
     folder = tmp_path / "run"
     folder.mkdir()
     outputs.write_run(result, folder)

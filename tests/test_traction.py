@@ -76,14 +76,14 @@ def test_profile_angles_are_the_profiled_paths_slope_under_each_wheel():
 
 @pytest.mark.parametrize("controller", ["torque_dist", "torque_dist_smac", "rtc"])
 def test_the_shipped_torque_controllers_hold_the_speed_on_flat_ground(controller):
-    scn = scenario_file.load(
+    scenario = scenario_file.load(
         "step_carpet", ["terrain.type=flat", "duration=4", f"controller.type={controller}"]
     )
-    result = run(scn)
+    result = run(scenario)
     assert result.summary["control_mode"] == "torque"
-    speed = np.diff(result.log["chassis_pose"][:, 0]) / scn.control_dt
+    speed = np.diff(result.log["chassis_pose"][:, 0]) / scenario.control_dt
     # After a second to get going, within a third of the commanded 0.03 m/s on average.
-    assert abs(speed[50:].mean() - scn.rover.speed) < scn.rover.speed / 3
+    assert abs(speed[50:].mean() - scenario.rover.speed) < scenario.rover.speed / 3
     assert np.isfinite(result.log["wheel_torque_cmd"]).all()
 
 
@@ -93,12 +93,12 @@ def test_off_the_top_of_a_face_the_torque_controllers_hold_the_speed(controller)
     # force that did it must not race the rover on from the top (issue 24: 0.1 m/s on
     # average over these 8 s, ten times the command at its peak, before the speed loop
     # knew the mass its wheels accelerate and dropped its integral as the wheels ran ahead).
-    scn = scenario_file.load(
+    scenario = scenario_file.load(
         "step_carpet", ["terrain.x=0.35", "duration=8", f"controller.type={controller}"]
     )
-    log = run(scn).log
+    log = run(scenario).log
     assert log["wheel_center_true"][-1, 0, 1] > 0.1  # the front wheel is up
     t, x = log["t"], log["chassis_pose"][:, 0]
     moving = t > 1.0
     mean = (x[-1] - x[moving][0]) / (t[-1] - t[moving][0])
-    assert 0.5 * scn.rover.speed < mean < 1.5 * scn.rover.speed
+    assert 0.5 * scenario.rover.speed < mean < 1.5 * scenario.rover.speed

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from rover_sim import cli
-from rover_sim.scene import scenario, scenario_file
+from rover_sim.scene import config, scenario_file
 from rover_sim.sim import controllers
 from rover_sim.sim.runner import ClosedLoop, run
 from rover_sim.sim.simulation import SimulationError
@@ -71,12 +71,12 @@ def test_user_controller_runs_like_the_shipped_one_it_copies(workdir, capsys):
 
 
 def test_registry_wraps_every_controller_and_forwards_reset(workdir):
-    assert tuple(controllers.CONTROLLERS) == scenario.SHIPPED_CONTROLLERS
+    assert tuple(controllers.CONTROLLERS) == config.SHIPPED_CONTROLLERS
     name = module(workdir, FIXED)
     for kind in ("fixed", "oracle", f"{name}:make"):  # (smac: tests/test_controllers.py)
-        scn = scenario_file.load("step_carpet", [f"controller.type={kind}", "duration=0.1"])
-        loop = ClosedLoop(scn, estimator=False)
-        c = controllers.make_controller(scn, loop.sim, loop.paths)
+        scenario = scenario_file.load("step_carpet", [f"controller.type={kind}", "duration=0.1"])
+        loop = ClosedLoop(scenario, estimator=False)
+        c = controllers.make_controller(scenario, loop.sim, loop.paths)
         assert isinstance(c, controllers.Checked) and c.name == kind
     c.reset()
     assert c.controller.resets == 1
@@ -92,15 +92,15 @@ def test_controller_with_needs_estimate_gets_the_runs_estimate(workdir):
         .replace("self.resets = 0", "self.resets = 0\n        self.estimates = []")
     )
     name = module(workdir, body)
-    scn = scenario_file.load("step_carpet", [f"controller.type={name}:make", "duration=0.5"])
-    controllers.check_controller(scn)
-    loop = ClosedLoop(scn)
-    c = controllers.make_controller(scn, loop.sim, loop.paths)
+    scenario = scenario_file.load("step_carpet", [f"controller.type={name}:make", "duration=0.5"])
+    controllers.check_controller(scenario)
+    loop = ClosedLoop(scenario)
+    c = controllers.make_controller(scenario, loop.sim, loop.paths)
     while not loop.done:
         meas, est = loop.observe()
         loop.advance(c.command(meas, est))
         assert c.controller.estimates[-1] is est and est.t == meas.t
-    assert len(c.controller.estimates) == scn.n_control_steps
+    assert len(c.controller.estimates) == scenario.n_control_steps
 
 
 def test_compare_runs_a_user_controller_beside_fixed(workdir, capsys):
@@ -197,9 +197,9 @@ def test_controller_failing_mid_run_is_one_line_exit_1_naming_the_time(case, wor
 
 def test_controller_errors_are_simulation_errors_for_sweeps(workdir):
     spec = f"{module(workdir, FIXED)}:make"
-    scn = scenario_file.load("step_carpet", [f"controller.type={spec}", "duration=0.1"])
-    loop = ClosedLoop(scn, estimator=False)
-    c = controllers.make_controller(scn, loop.sim, loop.paths)
+    scenario = scenario_file.load("step_carpet", [f"controller.type={spec}", "duration=0.1"])
+    loop = ClosedLoop(scenario, estimator=False)
+    c = controllers.make_controller(scenario, loop.sim, loop.paths)
     c.controller.cmd = np.ones(4)
     with pytest.raises(SimulationError, match="shape \\(4,\\)"):
         c.command(controllers.at_rest())

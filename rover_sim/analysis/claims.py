@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 from rover_sim.scene.terrain import WheelCenterPath
 from rover_sim.sim.controllers import make_controller
 from rover_sim.sim.runner import ClosedLoop

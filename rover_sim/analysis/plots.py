@@ -27,7 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rover_sim.scene.scenario import Scenario  # noqa: E402
+from rover_sim.scene.config import Scenario  # noqa: E402
 from smac.kinematics import back_relative, front_relative  # noqa: E402
 from smac.localization import likelihood, log_likelihood  # noqa: E402
 from smac.measurement import POSITIONS, SIDES  # noqa: E402

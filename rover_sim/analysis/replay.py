@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rover_sim.analysis.recordings import Recording, RecordingError
+from rover_sim.scene.config import Scenario
 from rover_sim.scene.geometry import rover_geometry
-from rover_sim.scene.scenario import Scenario
 from rover_sim.sim import provenance
 from rover_sim.sim.runner import EstimateLog
 from smac.estimator import SmacEstimator

@@ -19,8 +19,8 @@ import numpy as np
 from rover_sim.analysis import claims
 from rover_sim.analysis.stats import Interval, median_ci, paired_difference
 from rover_sim.scene import scenario_file
+from rover_sim.scene.config import Scenario
 from rover_sim.scene.geometry import rover_geometry
-from rover_sim.scene.scenario import Scenario
 from rover_sim.sim import provenance
 
 # The paper's sand scenarios (the no-gain claim's; the one-sided stones are beyond it).
@@ -383,10 +383,10 @@ def claim_cpu(runs: Sequence[Scenario]) -> dict:
     """Timed here, in this process: one SMAC run of each of ``runs`` (resolved scenarios)."""
     names, seed = [run.name for run in runs], runs[0].seed
     per_step, periods = [], []
-    for scn in runs:
-        times = claims.control_step_times(scn)
+    for scenario in runs:
+        times = claims.control_step_times(scenario)
         per_step.append(times)
-        periods.append(np.full(len(times), scn.control_dt))
+        periods.append(np.full(len(times), scenario.control_dt))
     steps = np.vstack(per_step)
     share = steps.sum(axis=1) / np.concatenate(periods)
     median = median_ci(share)

@@ -29,7 +29,7 @@ from dm_control import mjcf
 
 from rover_sim.optics import imaging
 from rover_sim.scene import arena, files, names
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 
 CORNERS = (9, 6)  # inner corners (columns, rows): odd by even, so 10 x 7 squares
 SQUARE = 0.06  # m

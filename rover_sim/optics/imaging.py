@@ -70,7 +70,7 @@ import mujoco
 import numpy as np
 
 from rover_sim.scene import geometry, names
-from rover_sim.scene.scenario import CameraConfig
+from rover_sim.scene.config import CameraConfig
 
 # A window of the sensor, (x0, y0, width, height) px: the region of interest a camera reads
 # out (``rover_sim.optics.video.frame_window``), or the whole sensor.

@@ -39,7 +39,7 @@ from rover_sim.optics.imaging import CameraModel, Window
 from rover_sim.optics.overlay import Overlay, header_size
 from rover_sim.optics.tracking import TRACKED_WHEELS, Status, Tracker, missing_count
 from rover_sim.scene import arena, camera
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 from rover_sim.sim.progress import bar as progress_bar
 
 

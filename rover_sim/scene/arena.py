@@ -23,9 +23,9 @@ import numpy as np
 from dm_control import mjcf
 
 from rover_sim.scene import camera, names, readouts
+from rover_sim.scene.config import Scenario, ScenarioError
 from rover_sim.scene.materials import Material
 from rover_sim.scene.rover_model import MODEL_PATH
-from rover_sim.scene.scenario import Scenario, ScenarioError
 from rover_sim.scene.terrain import HeightmapTerrain, Sides, Terrain
 
 TRACK_HALF_WIDTH = 0.5  # m, wider than the rover's wheels (0.18 + 0.025)

@@ -28,7 +28,7 @@ import numpy as np
 from dm_control import mjcf
 
 from rover_sim.scene import names
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 
 # Framing only: the wheels' extent either side of the middle wheel (0.24 m + radius),
 # and the height above the ground the view is centered on (about the chassis).

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from rover_sim.scene import arena, names
-from rover_sim.scene.scenario import RoverConfig
+from rover_sim.scene.config import RoverConfig
 from smac.geometry import RoverGeometry
 from smac.statics import PointMass
 

@@ -11,8 +11,8 @@ from collections.abc import Collection
 import numpy as np
 
 from rover_sim.scene import arena
+from rover_sim.scene.config import SNAPSHOT_DT, Scenario, ScenarioError
 from rover_sim.scene.geometry import rover_geometry
-from rover_sim.scene.scenario import SNAPSHOT_DT, Scenario, ScenarioError
 from rover_sim.scene.validation import at, source_of
 
 # Bounds on products of fields (check_work).

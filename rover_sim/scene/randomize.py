@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from rover_sim.scene import validation
-from rover_sim.scene.scenario import (
+from rover_sim.scene.config import (
     SECTIONS,
     TOP_LIMITS,
     Randomize,

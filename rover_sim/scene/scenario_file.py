@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from rover_sim.scene import model_checks, randomize, toml_file, validation
-from rover_sim.scene.scenario import SECTIONS, TOP_LIMITS, Scenario, ScenarioError
+from rover_sim.scene.config import SECTIONS, TOP_LIMITS, Scenario, ScenarioError
 from rover_sim.scene.terrain import TERRAINS, Sides, Terrain
 from rover_sim.scene.validation import (
     at,

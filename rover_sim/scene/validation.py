@@ -1,5 +1,5 @@
 """The generic scenario validator: raw tables (as parsed from TOML) checked against the
-fields of ``rover_sim.scene.scenario``'s dataclasses, and the checks across fields that
+fields of ``rover_sim.scene.config``'s dataclasses, and the checks across fields that
 need no model.
 
 Unknown keys, wrong types, out-of-range values and unknown names raise ScenarioError
@@ -19,7 +19,7 @@ from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
-from rover_sim.scene.scenario import Scenario, ScenarioError
+from rover_sim.scene.config import Scenario, ScenarioError
 from rover_sim.scene.terrain import TERRAINS, HeightmapTerrain, Sides, Terrain
 from rover_sim.scene.toml_file import BARE_KEY
 from smac.measurement import SIDES

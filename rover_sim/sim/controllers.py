@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 
 from rover_sim.scene import names
+from rover_sim.scene.config import Scenario, ScenarioError
 from rover_sim.scene.geometry import read_masses, rover_geometry
-from rover_sim.scene.scenario import Scenario, ScenarioError
 from rover_sim.scene.terrain import SidePaths, WheelCenterPath
 from rover_sim.sim.motors import MODES
 from rover_sim.sim.oracle import OracleController

@@ -24,7 +24,7 @@ every physics step of it, over the true ground polyline (``Simulation.ground``):
 - dropout: with probability ``dropout`` a reading fails (velocity and quality NaN); its
   motion is lost too.
 
-Defaults (``rover_sim.scene.scenario.SensorConfig``), for a PixArt PMW3901-class flow sensor:
+Defaults (``rover_sim.scene.config.SensorConfig``), for a PixArt PMW3901-class flow sensor:
 
 - maximum flow 7.4 rad/s (PMW3901 specification, as quoted on discuss.px4.io "PMW3901
   speed"; its successor PAA3905: 7.2 rad/s and 80 mm minimum distance,
@@ -57,7 +57,7 @@ import math
 
 import numpy as np
 
-from rover_sim.scene.scenario import SensorConfig
+from rover_sim.scene.config import SensorConfig
 from rover_sim.sim.noise import noise_stream
 from rover_sim.sim.simulation import Simulation
 from smac.measurement import GroundSpeed, GroundSpeedSensor

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_sim.scene.scenario import DriveConfig
+from rover_sim.scene.config import DriveConfig
 from smac.jit import compiled
 
 MODES = ("rate", "torque")  # what a command is: wheel joint rates (rad/s) or torques (N m)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rover_sim.scene import readouts, scenario_file
-from rover_sim.scene.scenario import SNAPSHOT_DT, Scenario
+from rover_sim.scene.config import SNAPSHOT_DT, Scenario
 from rover_sim.scene.terrain import SidePaths, WheelCenterPath
 from rover_sim.sim import log_schema, metrics, provenance
 from rover_sim.sim.contacts import WheelContacts

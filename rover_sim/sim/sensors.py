@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from rover_sim.scene.scenario import SensorConfig
+from rover_sim.scene.config import SensorConfig
 from rover_sim.sim.ground_speed import GroundSpeedModel
 from rover_sim.sim.noise import noise_stream
 from rover_sim.sim.simulation import Simulation, body_yaw_rate, quat_rpy

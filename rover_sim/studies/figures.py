@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 from rover_sim.analysis import plots
 from rover_sim.analysis.stats import median_ci, proportion_ci  # noqa: E402
 from rover_sim.scene import scenario_file
-from rover_sim.scene.scenario import Scenario
+from rover_sim.scene.config import Scenario
 from rover_sim.studies import outputs
 from rover_sim.studies.compare import (  # noqa: E402
     HEADLINE,
@@ -113,7 +113,7 @@ def _paper_figures(
     smac = runs.get("smac")
     wanted = belief_times is None or (smac is not None and smac.scenario in belief_times)
     if smac is not None and wanted and "belief_t" in logs["smac"]:
-        scn = scenario_file.load(result.out / smac.folder / "scenario.toml")
+        scenario = scenario_file.load(result.out / smac.folder / "scenario.toml")
         times = (
             plots.default_belief_times(logs["smac"])
             if belief_times is None
@@ -121,7 +121,7 @@ def _paper_figures(
         )
         for side in sides:
             path = plots.figure_path(stage, "fig3_beliefs", side)
-            names.append(plots.belief_sequence(logs["smac"], scn, times, path, side).name)
+            names.append(plots.belief_sequence(logs["smac"], scenario, times, path, side).name)
     return names
 
 

@@ -311,8 +311,8 @@ def measure(golden: Golden, result: StudyResult) -> dict[Key, Interval]:
     for job, summary in result.outcomes():
         groups.setdefault((job.scenario, job.controller), []).append(summary)
     return {
-        (scn, controller, m.name): m.estimate([m.value(s) for s in summaries])
-        for (scn, controller), summaries in groups.items()
+        (scenario, controller, m.name): m.estimate([m.value(s) for s in summaries])
+        for (scenario, controller), summaries in groups.items()
         for m in golden.metrics
     }
 

@@ -31,8 +31,8 @@ import numpy as np
 from dm_control import mjcf
 
 from rover_sim.scene import arena, materials, names, scenario_file, soil
+from rover_sim.scene.config import RoverConfig, Scenario, ScenarioError
 from rover_sim.scene.geometry import element_id, tyre_width
-from rover_sim.scene.scenario import RoverConfig, Scenario, ScenarioError
 from rover_sim.sim import soil_forces
 from rover_sim.sim.simulation import SimulationError
 from rover_sim.studies import outputs
@@ -95,14 +95,14 @@ def rig_scenario(ground: str, overrides: list[str] = ()) -> Scenario:
     """The rig's scenario: flat ground of ``ground`` with ``--set`` overrides."""
     raw = {"name": "rig", "terrain": {"type": "flat"}, "ground": {"material": ground}}
     raw = scenario_file.apply_overrides(raw, overrides)
-    scn = scenario_file.from_dict(raw, "rig")
-    if scn.ground.surface().soil is None:
+    scenario = scenario_file.from_dict(raw, "rig")
+    if scenario.ground.surface().soil is None:
         soils = [n for n, m in materials.MATERIALS.items() if m.soil is not None]
         raise ScenarioError(
             f"rig: ground {ground!r} has no soil model; use one of {', '.join(soils)} "
             "or give a [ground.soil] table with --set ground.soil.KEY=VALUE"
         )
-    return scn
+    return scenario
 
 
 def checked_inputs(
@@ -123,25 +123,25 @@ def checked_inputs(
     return float(speed), load, tuple(slips)
 
 
-def rig_track(scn: Scenario, length: float) -> arena.Track:
+def rig_track(scenario: Scenario, length: float) -> arena.Track:
     """``length`` m of the scenario's flat ground (from 0.5 m behind the wheel's start),
     the same under both sides."""
-    ground = scn.terrain.polyline(-0.5, length, seed=scn.seed)
+    ground = scenario.terrain.polyline(-0.5, length, seed=scenario.seed)
     return arena.Track((-0.5, length), (ground, ground))
 
 
 def build(
-    scn: Scenario, track: arena.Track, wheel: Wheel, gravity: float, load: float
+    scenario: Scenario, track: arena.Track, wheel: Wheel, gravity: float, load: float
 ) -> mjcf.RootElement:
     """The rig's scene: the ``track``'s ground, the carriage, its vertical slide and the
     wheel (``load`` N with its hanger), touching the soil."""
     root = mjcf.RootElement(model="rig")
     root.compiler.angle = "radian"
-    root.option.timestep = scn.sim.timestep
+    root.option.timestep = scenario.sim.timestep
     root.option.gravity = [0, 0, -gravity]  # the rover model's
     root.option.integrator = "implicitfast"  # the servos' gains are taken implicitly
     root.visual.headlight.ambient = [0.4, 0.4, 0.4]
-    arena.add_surface(root, scn, track, wheels=(WHEEL_BODY,))
+    arena.add_surface(root, scenario, track, wheels=(WHEEL_BODY,))
     hanger_mass = load / gravity - wheel.mass
     carriage = root.worldbody.add("body", name="carriage", pos=[0, 0, wheel.radius])
     carriage.add("joint", name="carriage", type="slide", axis=[1, 0, 0])
@@ -209,7 +209,7 @@ class RigResult:
 
 
 def run(
-    scn: Scenario,
+    scenario: Scenario,
     speed: float = DEFAULT_SPEED,
     load: float | None = None,
     slips: tuple[float, ...] = DEFAULT_SLIPS,
@@ -217,12 +217,12 @@ def run(
     """Sweep the slips on the scenario's soil; one steady state per slip."""
     speed, load, slips = checked_inputs(speed, load, slips)
     wheel, _, gravity = rover_wheel()
-    dt = scn.sim.timestep
+    dt = scenario.sim.timestep
     window = max(WINDOW_TRAVEL / speed, 0.25)  # s
     hold_max = STEADY_WINDOWS[1] * window
     length = speed * (SETTLE_TIME + len(slips) * hold_max) + 1.0
-    track = rig_track(scn, length)
-    root = build(scn, track, wheel, gravity, load)
+    track = rig_track(scenario, length)
+    root = build(scenario, track, wheel, gravity, load)
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
     data = mujoco.MjData(model)
     body = element_id(model, mujoco.mjtObj.mjOBJ_BODY, WHEEL_BODY)
@@ -230,7 +230,7 @@ def run(
     spin = element_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "spin")
     x_dof = model.jnt_dofadr[element_id(model, mujoco.mjtObj.mjOBJ_JOINT, "carriage")]
     w_dof = model.jnt_dofadr[element_id(model, mujoco.mjtObj.mjOBJ_JOINT, "spin")]
-    forces = soil_forces.build(scn, track.grounds[:1], model, np.array([body]), wheel.radius)
+    forces = soil_forces.build(scenario, track.grounds[:1], model, np.array([body]), wheel.radius)
     params = forces.wheels.params
     r = wheel.radius
     warnings = data.warning.number.copy()
@@ -288,7 +288,7 @@ def run(
                 "hold_s": held,
             }
         )
-    return RigResult(scn, wheel, load, speed, rows)
+    return RigResult(scenario, wheel, load, speed, rows)
 
 
 def write(result: RigResult, out: Path) -> list[Path]:

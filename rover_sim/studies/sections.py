@@ -29,8 +29,8 @@ from typing import Any
 from rover_sim.analysis import claims, verdicts
 from rover_sim.analysis.stats import Interval, median_ci, paired_difference
 from rover_sim.scene import scenario_file
+from rover_sim.scene.config import Scenario
 from rover_sim.scene.geometry import rover_geometry
-from rover_sim.scene.scenario import Scenario
 from rover_sim.studies import compare, outputs
 from rover_sim.studies.store import StudyError
 from rover_sim.studies.sweep import Study, StudyResult

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rover_sim.scene import model_checks, scenario, scenario_file, terrain, toml_file
+from rover_sim.scene import config, model_checks, scenario_file, terrain, toml_file
 from rover_sim.sim import provenance
 from rover_sim.sim.progress import bar as progress_bar
 from rover_sim.studies import executors, interrupts, outputs, search
@@ -62,7 +62,7 @@ NOT_GRID = {"seed": "seeds", "controller.type": "controllers"}
 MAX_RUNS = 1_000_000
 # A run's seed has the scenario file's bounds: the worker reads its run back from the
 # resolved TOML, which refuses a seed outside them, so every such run would fail.
-SEEDS = scenario.TOP_LIMITS["seed"]
+SEEDS = config.TOP_LIMITS["seed"]
 
 
 @dataclass(frozen=True)
@@ -390,7 +390,7 @@ def line_jobs(
             ],
         )
         check_controller(base)
-    except scenario.ScenarioError as err:
+    except config.ScenarioError as err:
         raise StudyError(f"{where}: {err}" if where else str(err)) from None
     if isinstance(study.seeds, int) and base.seed + study.seeds - 1 > SEEDS["max"]:
         raise StudyError(
@@ -407,13 +407,13 @@ def line_jobs(
             # scenario fails before anything runs; every other seed differs from it only
             # in the seed, and its draws are checked by its worker (execute): planning
             # stays a few microseconds a run.
-            scn = dataclasses.replace(base, seed=seed)
+            scenario = dataclasses.replace(base, seed=seed)
             try:
-                model_checks.check_start(scn, str(path))
-                scenario_file.sample(scn)
-            except scenario.ScenarioError as err:
+                model_checks.check_start(scenario, str(path))
+                scenario_file.sample(scenario)
+            except config.ScenarioError as err:
                 raise StudyError(f"{where}: {err}" if where else str(err)) from None
-            first, resolved = seed, scenario_file.dumps(scn)
+            first, resolved = seed, scenario_file.dumps(scenario)
         else:
             resolved = with_seed(resolved, seed)
         rid = run_id(resolved)
@@ -452,16 +452,16 @@ def execute(job: Job) -> Outcome:
     from rover_sim.sim.runner import run
     from rover_sim.sim.simulation import SimulationError
 
-    scn = scenario_file.from_dict(tomllib.loads(job.resolved), job.label)
+    scenario = scenario_file.from_dict(tomllib.loads(job.resolved), job.label)
     files = {}
     try:
-        model_checks.check_start(scn, job.label)  # plan checked the first seed's only
-        scenario_file.sample(scn)
-    except scenario.ScenarioError as err:
+        model_checks.check_start(scenario, job.label)  # plan checked the first seed's only
+        scenario_file.sample(scenario)
+    except config.ScenarioError as err:
         return Outcome("sim_error", f"seed {job.seed}: {err}", None, provenance.provenance())
     try:
         with interrupts.time_limit(job.run_timeout):
-            result = run(scn)
+            result = run(scenario)
             if job.folder is not None and job.video:
                 with tempfile.TemporaryDirectory(prefix="rover-sim-") as tmp:
                     result = outputs.add_optical(result, Path(tmp), video=True)

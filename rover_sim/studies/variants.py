@@ -25,7 +25,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from rover_sim.scene import scenario
+from rover_sim.scene import config
 from rover_sim.studies.store import StudyError
 
 KEYS = ("controller", "set", "scenarios", "description")
@@ -66,7 +66,7 @@ def parse(raw: Any, where: str) -> tuple[Variant, ...]:
         at = f"{where}: variants.{name}"
         if not NAME.fullmatch(name):
             raise StudyError(f"{at}: a name of letters, digits, _ and - (a letter first)")
-        if scenario.is_controller_type(name):
+        if config.is_controller_type(name):
             raise StudyError(f"{at}: the name of a controller type; give the variant its own")
         if not isinstance(table, Mapping):
             raise StudyError(f"{at}: expected a table (controller, set, scenarios)")
@@ -74,8 +74,8 @@ def parse(raw: Any, where: str) -> tuple[Variant, ...]:
         if unknown:
             raise StudyError(f"{at}: {unknown[0]}: unknown key; allowed: {', '.join(KEYS)}")
         controller = table.get("controller")
-        if not (isinstance(controller, str) and scenario.is_controller_type(controller)):
-            shipped = ", ".join(scenario.SHIPPED_CONTROLLERS)
+        if not (isinstance(controller, str) and config.is_controller_type(controller)):
+            shipped = ", ".join(config.SHIPPED_CONTROLLERS)
             raise StudyError(
                 f"{at}: controller: expected one of {shipped} or MODULE:FACTORY, got {controller!r}"
             )
@@ -107,9 +107,9 @@ def check(controllers: tuple[str, ...], variants: tuple[Variant, ...], where: st
         raise StudyError(
             f"{where}: variants.{unused[0]}: defined but not in controllers; list it there"
         )
-    unknown = [c for c in controllers if c not in defined and not scenario.is_controller_type(c)]
+    unknown = [c for c in controllers if c not in defined and not config.is_controller_type(c)]
     if unknown:
-        shipped = ", ".join(scenario.SHIPPED_CONTROLLERS)
+        shipped = ", ".join(config.SHIPPED_CONTROLLERS)
         raise StudyError(
             f"{where}: controllers: {unknown[0]!r} is neither a controller type ({shipped} "
             "or MODULE:FACTORY) nor a variant of [variants]"
