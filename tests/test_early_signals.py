@@ -50,6 +50,26 @@ def test_a_swallowed_interrupt_is_not_forgotten():
     assert interrupts.received() is None
 
 
+def test_a_signal_inside_a_del_prints_no_traceback(capsys, monkeypatch):
+    """The signal arriving in a __del__ (a progress bar's, as seen under SIGTERM during a
+    compare): Python cannot raise it from there and would print "Exception ignored" with a
+    traceback; the command prints only its one line, and check() raises it again."""
+
+    class Bar:
+        def __del__(self):
+            signal.raise_signal(signal.SIGTERM)
+
+    # Python's own hook, which prints, rather than pytest's, which turns it into a warning.
+    monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)
+    with interrupts.as_exception():
+        bar = Bar()
+        del bar
+        assert interrupts.received() == signal.SIGTERM
+        with pytest.raises(interrupts.Interrupted):
+            interrupts.check()
+    assert "Traceback" not in capsys.readouterr().err
+
+
 def test_a_signal_after_every_row_is_stored_says_the_rows_are_kept(monkeypatch, tmp_path):
     """SIGTERM while the workers end, after the last row: not 'nothing was written'."""
     from rover_sim.studies import executors, sweep

@@ -16,10 +16,12 @@ exception, the command still stops with the signal's exit code.
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
+import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -122,12 +124,23 @@ def as_exception() -> Iterator[None]:
     """Inside the block SIGINT and SIGTERM raise :class:`Interrupted` in the main thread."""
     previous = {s: signal.signal(s, _handler) for s in SIGNALS}
     _State.deferring, _State.pending, _State.raised, _State.received = 0, None, False, None
+    hook = sys.unraisablehook
+    sys.unraisablehook = functools.partial(_unraisable, hook)
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         for s, handler in previous.items():
             signal.signal(s, handler)
         _State.received = None
+
+
+def _unraisable(previous: Callable, unraisable) -> None:
+    """The signal's exception raised where Python cannot pass it on (a ``__del__``, such
+    as a progress bar's, or a callback) is not printed as "Exception ignored" with its
+    traceback: :func:`check` raises it again where it can be caught."""
+    if not isinstance(unraisable.exc_value, Interrupted):
+        previous(unraisable)
 
 
 @contextmanager
