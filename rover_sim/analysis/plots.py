@@ -32,7 +32,14 @@ from smac.kinematics import back_relative, front_relative  # noqa: E402
 from smac.localization import likelihood, log_likelihood  # noqa: E402
 from smac.measurement import POSITIONS, SIDES  # noqa: E402
 
-COLOURS = {"fixed": "tab:gray", "smac": "tab:blue", "oracle": "tab:green"}
+COLOURS = {
+    "fixed": "tab:gray",
+    "smac": "tab:blue",
+    "oracle": "tab:green",
+    "torque_dist": "tab:orange",
+    "torque_dist_smac": "tab:purple",
+    "rtc": "tab:brown",
+}
 
 
 def side_index(side: str) -> int:

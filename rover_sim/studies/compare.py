@@ -45,9 +45,13 @@ class Metric:
     proportion: bool = False  # a 0/1 outcome: rate and Wilson interval, not a median
 
     @property
+    def shown_unit(self) -> str:
+        """The unit its tables and figures show ("" for a ratio)."""
+        return self.shown if self.shown is not None else self.unit
+
+    @property
     def heading(self) -> str:
-        unit = self.shown if self.shown is not None else self.unit
-        return f"{self.label} ({unit})" if unit else self.label
+        return f"{self.label} ({self.shown_unit})" if self.shown_unit else self.label
 
 
 def _by_position(position: str) -> Callable[[dict], float]:

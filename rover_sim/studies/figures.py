@@ -207,7 +207,7 @@ def forest(summaries: Sequence[dict], title: str, baseline: str, path: Path) -> 
             if not np.isfinite(est.value):
                 continue
             lo, hi = (est.lo, est.hi) if np.isfinite(est.lo) else (est.value, est.value)
-            colour = plots.COLOURS.get(key[1], f"C{i}")
+            colour = plots.COLOURS.get(key[1], f"C{i + 1}")  # the strips' order: after the baseline
             ax.errorbar(
                 est.value,
                 y[i],
@@ -218,7 +218,8 @@ def forest(summaries: Sequence[dict], title: str, baseline: str, path: Path) -> 
                 color=colour,
                 mfc=colour if est.significant else "white",
             )
-        ax.set_xlabel(f"{metric.label}\n({metric.shown or metric.unit})", fontsize=8)
+        unit = f"\n({metric.shown_unit})" if metric.shown_unit else ""
+        ax.set_xlabel(f"{metric.label}{unit}", fontsize=8)
         ax.grid(axis="x", lw=0.4, alpha=0.5)
     axes[0, 0].set_yticks(y, [f"{c} − {baseline}" for c in controllers])
     axes[0, 0].set_ylim(-0.6, len(controllers) - 0.4)
