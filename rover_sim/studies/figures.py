@@ -14,7 +14,6 @@ written whole (staged, then renamed into place).
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import shutil
 from collections.abc import Mapping, Sequence
@@ -43,19 +42,6 @@ from rover_sim.studies.compare import (  # noqa: E402
 from rover_sim.studies.sweep import Job, StudyResult  # noqa: E402
 
 
-def _produced(result: StudyResult, job: Job) -> bool:
-    """True when the job's folder holds the log of the study's own successful row."""
-    row = result.rows.get(job.run_id)
-    if job.folder is None or row is None or row["status"] != "ok":
-        return False
-    folder = result.out / job.folder
-    try:
-        summary = json.loads((folder / "summary.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return summary.get("run_id") == job.run_id and (folder / "log.npz").is_file()
-
-
 def run_figures(
     result: StudyResult,
     dest: Path,
@@ -79,7 +65,7 @@ def run_figures(
         for job in jobs:
             if job.folder is not None:
                 first.setdefault(job.controller, job)
-        runs = {c: j for c, j in first.items() if _produced(result, j)}
+        runs = {c: j for c, j in first.items() if result.kept_folder(j) is not None}
         summaries = [rows[j.run_id] for j in jobs if j.run_id in rows]
         target = dest / group
         if not runs and not summaries:

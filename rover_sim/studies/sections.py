@@ -78,19 +78,6 @@ def _summaries_json(summaries: list[dict]) -> bytes:
 REPRODUCTION = {"controller": str}
 
 
-def _kept_log(result: StudyResult, job) -> Path | None:
-    """The job's kept folder if its own successful run wrote it (not an older run's)."""
-    row = result.rows.get(job.run_id)
-    if job.folder is None or row is None or row["status"] != "ok":
-        return None
-    folder = result.out / job.folder
-    try:
-        made = json.loads((folder / "summary.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return folder if made.get("run_id") == job.run_id and (folder / "log.npz").is_file() else None
-
-
 def measure_runs(
     result: StudyResult, controller: str
 ) -> tuple[dict[str, list[dict]], list[int], list[Scenario]]:
@@ -102,7 +89,7 @@ def measure_runs(
     for job in result.jobs:
         if job.controller != controller or job.scenario not in verdicts.CLAIM_SCENARIOS:
             continue
-        folder = _kept_log(result, job)
+        folder = result.kept_folder(job)
         if folder is None:
             missing.append(f"{job.scenario} seed {job.seed}")
             continue

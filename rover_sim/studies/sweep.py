@@ -36,6 +36,7 @@ import dataclasses
 import fcntl
 import hashlib
 import itertools
+import json
 import math
 import tempfile
 import tomllib
@@ -504,6 +505,21 @@ class StudyResult:
         """The summaries of :meth:`outcomes`, for the tables."""
         return [summary for _, summary in self.outcomes()]
 
+    def kept_folder(self, job: Job) -> Path | None:
+        """The job's kept folder, if the study's own successful row wrote its log there
+        (not an older run of another row)."""
+        row = self.rows.get(job.run_id)
+        if job.folder is None or row is None or row["status"] != "ok":
+            return None
+        folder = self.out / job.folder
+        try:
+            made = json.loads((folder / "summary.json").read_text())
+        except (OSError, ValueError):
+            return None
+        return (
+            folder if made.get("run_id") == job.run_id and (folder / "log.npz").is_file() else None
+        )
+
     def failures(self) -> list[str]:
         """One line per failed or crashed run of the study."""
         lines = [
@@ -774,82 +790,3 @@ def stored_result(study: Study, out: str | Path) -> StudyResult:
     finally:
         store.close()
     return StudyResult(study, out, planned, rows, skipped=len(rows))
-
-
-def _run(study, planned, out, store, executor, force, progress, run_timeout) -> StudyResult:
-    version = provenance.provenance()["code_hash"]
-    done = store.versions()
-    stale = {j.run_id for j in planned if done.get(j.run_id, version) != version}
-    if stale and not force:
-        others = sorted({done[r] for r in stale})
-        raise StudyError(
-            f"--out {out}: {len(stale)} of the study's rows were made by code version "
-            f"{', '.join(others)} (this is {version}); pass --force to run them again, or "
-            "choose another directory"
-        )
-    todo = [
-        dataclasses.replace(j, run_timeout=run_timeout)
-        for j in planned
-        if j.run_id not in done or j.run_id in stale
-    ]
-    for job in todo:  # a planted symlink (runs -> elsewhere) is refused before any run
-        if job.folder is not None:
-            outputs.confine(out / job.folder, out)
-    # Longest first: the last runs to end are short ones, so no worker idles long at the end.
-    todo.sort(key=lambda j: -j.sim_time)
-    result = StudyResult(study, out, planned, skipped=len(planned) - len(todo))
-    try:
-        replies = executor.results(todo)  # local workers start here, before any thread
-        bar = progress_bar(
-            progress,
-            total=len(planned),
-            initial=result.skipped,
-            unit="run",
-            desc="sweep",
-        )
-        with bar:
-            bar.set_postfix(failed=0, skipped=result.skipped)
-            for job, reply in replies:
-                with interrupts.deferred():  # a finished run is written whole
-                    _record(out, store, job, reply, result)
-                interrupts.check()  # a signal whose exception some code swallowed
-                bar.update()
-                bar.set_postfix(failed=result.failed, skipped=result.skipped)
-        result.rows = store.rows(j.run_id for j in planned)
-    except interrupts.Interrupted as err:
-        left = len(todo) - result.ran
-        err.kept = f"kept the {result.ran} runs finished before it ({len(store.versions())} rows "
-        err.kept += f"in {out / STORE_FILE}); " + (
-            f"run the same command again to finish the other {left}"
-            if left
-            else "every run has its row; run the same command again for the tables"
-        )
-        raise
-    return result
-
-
-def _record(out: Path, store: Store, job: Job, reply, result: StudyResult) -> None:
-    if isinstance(reply, executors.Crash):
-        result.crashed.append((job, reply.message))
-        result.failed += 1
-        return
-    if job.folder is not None:
-        _write_folder(out, job, reply)
-    row = {
-        "run_id": job.run_id,
-        "scenario": job.scenario,
-        "controller": job.controller,
-        "seed": job.seed,
-        "status": reply.status,
-        "error": reply.error,
-        # The worker's code hash: the code that computed the row, not the dispatcher's.
-        "code_version": reply.provenance["code_hash"],
-        "folder": job.folder,
-        "resolved": job.resolved,
-        **dict(job.point),
-        # Also for a run that failed, which has no summary to carry it.
-        **dict(scalars(reply.provenance, "provenance.")),
-    }
-    store.add(row, reply.summary)
-    result.ran += 1
-    result.failed += reply.status != "ok"
