@@ -15,7 +15,6 @@ error. Only files that exist are shown: a study draws what it has.
 from __future__ import annotations
 
 import collections
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import quote
@@ -63,19 +62,11 @@ def _figure(out: Path, path: Path, caption: str) -> dict | None:
 
 def _video(result: StudyResult, job: Job) -> dict | None:
     """The job's kept video, if its own successful row made it."""
-    row = result.rows.get(job.run_id)
-    if job.folder is None or row is None or row["status"] != "ok" or not row["summary"]:
+    folder = result.kept_folder(job)
+    path = None if folder is None else folder / "video.mp4"
+    if path is None or not path.is_file():
         return None
-    path = result.out / job.folder / "video.mp4"
-    if not path.is_file():
-        return None
-    folder = result.out / job.folder
-    try:
-        summary = json.loads((folder / "summary.json").read_text())
-    except (OSError, ValueError):
-        return None
-    if summary.get("run_id") != job.run_id:
-        return None  # an older run's folder
+    summary = result.rows[job.run_id]["summary"]
     return {
         "src": _href(result.out, path),
         "controller": job.controller,
